@@ -104,15 +104,19 @@ def time_chain(n: int, repeats: int) -> dict:
     cyc = cycles[0]
     iv = discretise(cyc)
     walls, cpus = [], []
+    from qsim import kernels
+
+    solver = kernels.for_sweep(n * iv.n)
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
-        for g in groups:
-            evaluate_group(g, cyc, iv)
+        with kernels.using(solver):
+            for g in groups:
+                evaluate_group(g, cyc, iv)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
     wall, cpu = statistics.median(walls), statistics.median(cpus)
     return {"n": n, "wall_s": wall, "vehicle_s_per_s": n * cyc.duration_s / wall,
-            "per_cpu_s": n * cyc.duration_s / cpu, "groups": len(groups)}
+            "per_cpu_s": n * cyc.duration_s / cpu, "groups": len(groups), "solver": solver}
 
 
 def time_series_hev(n: int = 20) -> dict:
@@ -185,8 +189,13 @@ def main(argv=None) -> int:
 
     sizes = [n for n in SIZES if not (a.quick and n > 10_000)]
     cores = os.cpu_count() or 1
+    from qsim import kernels
+
     print(f"qsim {qsim.__version__}, numpy {np.__version__}, {cores} cores; {VEHICLE} over {CYCLE} (1369 s), "
           f"mass × motor size grid")
+    print(f"battery solver: QSIM_KERNELS={kernels.mode()} (auto: the array solver below "
+          f"{kernels.AUTO_MIN_INTERVALS:,} variant-intervals per sweep, compiled above when numba is installed; "
+          f"the chain column follows the same rule as a sweep of that size)")
     time_sweep(10, 1)  # warm-up: imports, map caches
     report: dict = {"sizes": {}, "cores": cores}
     fs1 = fastsim(a.fastsim_variants, 1)
@@ -194,7 +203,7 @@ def main(argv=None) -> int:
     fs_core = fs1["per_core"] if fs1 else None
     print("(M/s: million vehicle-seconds per second of wall time on one core; in brackets per CPU-second"
           " of the process, which excludes time lost to other processes on a shared machine)")
-    print(f"\n{'N':>7} {'sweep wall s':>12} {'sweep M/s':>16} {'chain M/s':>16} {'plan':>6}"
+    print(f"\n{'N':>7} {'sweep wall s':>12} {'sweep M/s':>16} {'chain M/s':>16} {'plan':>6} {'solver':>8}"
           + ("  ×FASTSim" if fs_core else ""))
     for n in sizes:
         reps = 1 if n >= 100_000 else a.repeats
@@ -203,7 +212,7 @@ def main(argv=None) -> int:
         report["sizes"][n] = {"sweep": s, "chain": c}
         ratio = f"  {s['per_core'] / fs_core:8.0f}" if fs_core else ""
         print(f"{n:>7} {s['wall_s']:12.3f} {s['per_core'] / 1e6:7.3f} ({s['per_cpu_s'] / 1e6:6.3f}) "
-              f"{c['vehicle_s_per_s'] / 1e6:7.3f} ({c['per_cpu_s'] / 1e6:6.3f}) {s['plan']:>6}{ratio}")
+              f"{c['vehicle_s_per_s'] / 1e6:7.3f} ({c['per_cpu_s'] / 1e6:6.3f}) {s['plan']:>6} {c['solver']:>8}{ratio}")
     z = time_sweep(1000, a.repeats, mode="zip")
     report["zip_1000"] = z
     print(f"\nzip (each variant built from the file), N = 1000: {z['per_core'] / 1e6:.3f} M vehicle-s/s per core")

@@ -24,6 +24,9 @@ again — which converges in a few passes because OCV varies slowly with SOC (th
 contraction with factor ≈ (dOCV/dSOC)·ΔSOC/OCV ≪ 1); it stops when the currents change by less
 than 1e-10 of their largest value. Every pass is fully vectorised. The OCV and R of the last pass
 are used for every energy line, so the per-interval identities hold exactly whatever the tolerance.
+With numba installed (the ``fast`` extra) the same equations are solved step by step by a compiled
+loop instead (:mod:`qsim.rint_kernel`, chosen by :mod:`qsim.kernels`), about 4× faster for one
+cycle and more for a batch of variants; the two agree within the fixed point's tolerance.
 
 Reference for the model: Johnson, V. H. (2002), "Battery performance models in ADVISOR",
 J. Power Sources 110, 321–329.
@@ -36,6 +39,8 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
+
+from . import kernels
 
 F64 = NDArray[np.float64]
 
@@ -86,6 +91,19 @@ class RintParams:
         # call then serves both directions (x = SOC + 2·charging)
         c = self.cell
         return np.concatenate((c.soc, c.soc + 2.0)), np.concatenate((c.r_discharge_ohm, c.r_charge_ohm))
+
+    @cached_property
+    def _kernel_tables(self) -> tuple[F64, ...]:
+        from .rint_kernel import tables
+
+        return tables(self.cell.soc, self.cell.ocv_v, *self._r_table)
+
+    @cached_property
+    def _kernel_rows(self) -> F64:
+        from .rint_kernel import row_params
+
+        return row_params(self.capacity_c, self.eta_c, self.cells_series,
+                          np.divide(self.cells_series, self.cells_parallel))
 
     def resistance_ohm(self, soc: F64, charging: NDArray[np.bool_]) -> F64:
         x, r = self._r_table
@@ -148,36 +166,19 @@ def fixed_point_current_a(solve, power_w: F64, tol: float, max_iter: int) -> tup
 
 def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
          tol: float = 1e-10, max_iter: int = 30) -> BatteryFlow:
-    """Evaluate the Rint pack for a terminal power demand (see the module docstring)."""
+    """Evaluate the Rint pack for a terminal power demand (see the module docstring).
+
+    The SOC path is solved by the compiled step-by-step solver when :func:`qsim.kernels.rint_solver`
+    provides one (numba installed, ``QSIM_KERNELS`` not ``numpy``; each interval's current to ``tol``
+    of itself), otherwise by the array fixed point (every current to ``tol`` of the largest).
+    """
     power_w = np.asarray(power_w, dtype=float)
     soc0 = np.asarray(soc_init, dtype=float)
-    q = p.capacity_c
     eta_c = p.eta_c
     charging = power_w < 0.0
     eff = np.where(charging, eta_c, 1.0)
-    soc_start = soc0[..., None] if soc0.ndim else soc0
-    soc_mid = np.broadcast_to(soc_start, power_w.shape)
-    current = None
-    for _ in range(max_iter):
-        ocv = p.ocv_v(soc_mid)
-        r = p.resistance_ohm(soc_mid, charging)
-        disc = ocv * ocv - 4.0 * r * power_w
-        root = np.sqrt(np.maximum(disc, 0.0))
-        new = 2.0 * power_w / (ocv + root)
-        dq = eff * new * dt_s
-        soc_end = soc_start - np.cumsum(dq, axis=-1) / q
-        soc_mid = soc_end + 0.5 * dq / q
-        done = current is not None and float(np.abs(new - current).max()) <= tol * (1.0 + float(np.abs(new).max()))
-        current = new
-        if done:
-            break
-    # The last pass's OCV and R (at the previous trajectory's mid-points, equal to the converged one
-    # within ``tol``) are used for every line below, so the per-interval identities hold exactly.
-    infeasible = disc < 0.0
-    current = np.where(infeasible, ocv / (2.0 * r), current)
-    if infeasible.any():
-        dq = eff * current * dt_s
-        soc_end = soc_start - np.cumsum(dq, axis=-1) / q
+    ocv, r, current, soc_end, infeasible = _soc_path(p, power_w, dt_s, soc0, charging, eff, tol, max_iter)
+    dq = eff * current * dt_s
     chem = ocv * current
     internal = current * current * r
     terminal = chem - internal
@@ -195,3 +196,50 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
         soc_out_of_window=(soc_end < p.soc_min - 1e-12) | (soc_end > p.soc_max + 1e-12),
         voltage_out_of_range=(v_term < ns * p.min_cell_voltage_v) | (v_term > ns * p.max_cell_voltage_v),
     )
+
+
+def rint_soc(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64, tol: float = 1e-10,
+             max_iter: int = 30) -> F64:
+    """The SOC at the end of each interval of :func:`rint`, without its energy lines (what a
+    strategy's look-ahead needs)."""
+    power_w = np.asarray(power_w, dtype=float)
+    charging = power_w < 0.0
+    return _soc_path(p, power_w, dt_s, np.asarray(soc_init, dtype=float), charging,
+                     np.where(charging, p.eta_c, 1.0), tol, max_iter)[3]
+
+
+def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging, eff, tol: float, max_iter: int):
+    """(OCV, R, current, SOC at the end, infeasible) per interval, by the compiled solver when
+    :func:`qsim.kernels.rint_solver` gives one, else by the array fixed point."""
+    solver = kernels.rint_solver() if power_w.ndim else None
+    if solver is not None:  # compiled, step by step (qsim.rint_kernel): exact in one sweep of the trace
+        return solver(power_w, dt_s, soc0, p._kernel_rows, p._kernel_tables, tol=tol)
+    return _fixed_point(p, power_w, dt_s, soc0[..., None] if soc0.ndim else soc0, charging, eff, tol, max_iter)
+
+
+def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, eff, tol: float, max_iter: int):
+    """The array solver: currents from OCV, SOC by a cumulative sum, OCV again, until the currents
+    move by less than ``tol`` of their largest value (see the module docstring)."""
+    q = p.capacity_c
+    soc_mid = np.broadcast_to(soc_start, power_w.shape)
+    current = None
+    for _ in range(max_iter):
+        ocv = p.ocv_v(soc_mid)
+        r = p.resistance_ohm(soc_mid, charging)
+        disc = ocv * ocv - 4.0 * r * power_w
+        root = np.sqrt(np.maximum(disc, 0.0))
+        new = 2.0 * power_w / (ocv + root)
+        dq = eff * new * dt_s
+        soc_end = soc_start - np.cumsum(dq, axis=-1) / q
+        soc_mid = soc_end + 0.5 * dq / q
+        done = current is not None and float(np.abs(new - current).max()) <= tol * (1.0 + float(np.abs(new).max()))
+        current = new
+        if done:
+            break
+    # The last pass's OCV and R (at the previous trajectory's mid-points, equal to the converged one
+    # within ``tol``) are used for every energy line, so the per-interval identities hold exactly.
+    infeasible = disc < 0.0
+    current = np.where(infeasible, ocv / (2.0 * r), current)
+    if infeasible.any():
+        soc_end = soc_start - np.cumsum(eff * current * dt_s, axis=-1) / q
+    return ocv, r, current, soc_end, infeasible

@@ -72,11 +72,17 @@ def cli() -> None:
     A backward quasi-static calculator: from a prescribed speed trace it works back from the wheels
     through final drive, gearbox, motor or engine, power bus and battery.
 
+    Environment: QSIM_KERNELS=auto|numpy|numba picks the battery SOC solver (auto: the array
+    solver, and the compiled one, when numba is installed, for sweeps of 4 million intervals or more).
+
     \b
     Example:
       qsim run compact_bev udds
       qsim run vehicles/my_car.toml my_trace.csv --format json
     """
+    from . import kernels
+
+    kernels.mode()  # a bad QSIM_KERNELS is an error before any work
 
 
 @cli.command()

@@ -233,11 +233,12 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
         if rep.n_run == 0:
             click.echo(f"nothing to do: all {rep.n_variants} variants of {output} are done", err=True)
         else:
+            solver = "compiled" if rep.battery_solver == "numba" else "array"
             click.echo(f"wrote {rows} rows ({rep.n_run} variants × {rep.n_cycles} "
                        f"cycle{'s' if rep.n_cycles != 1 else ''}, {rep.n_failed} failed) "
                        f"to {output} in {time.perf_counter() - t0:.1f} s "
                        f"({_rate(rep.vehicle_seconds_per_s)} vehicle-s/s; {rep.executor}; "
-                       f"vehicles: {rep.mode})", err=True)
+                       f"vehicles: {rep.mode}; battery solver: {solver})", err=True)
     if rep.n_failed:
         click.echo(f"Warning: {rep.n_failed} variant(s) failed; see the error column", err=True)
 

@@ -110,7 +110,9 @@ class Pool(Executor):
 
         if sys.platform.startswith("linux"):
             mpc = mp.get_context("forkserver")
-            mpc.set_forkserver_preload(["qsim.sweep"])
+            # the compiled battery solver, when the sweep uses it, loads once in the server
+            compiled = ["qsim.rint_kernel"] if getattr(ctx, "kernels", "numpy") == "numba" else []
+            mpc.set_forkserver_preload(["qsim.sweep", *compiled])
         else:
             mpc = mp.get_context("spawn")
         self._pool = cf.ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)) or 1, mp_context=mpc,

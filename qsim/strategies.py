@@ -15,8 +15,8 @@ lives in one small function per strategy, documented there; everything else is w
 module, so that another battery model plugs in here:
 
 * :func:`soc_path` — the SOC at the end of every interval for a terminal-power trajectory, exactly as
-  the chain's battery will compute it (``rint``: the same mid-point fixed point as
-  :func:`qsim.battery.rint`, without the bookkeeping it does not need; other models: the chain's
+  the chain's battery will compute it (``rint``: :func:`qsim.battery.rint_soc`, the same solve as
+  :func:`qsim.battery.rint` without the bookkeeping it does not need; other models: the chain's
   :func:`qsim.chain.battery_flow` itself);
 * :func:`battery_step` — one interval from a given SOC for many candidate powers at once (ECMS, DP):
   the Rint relations at the interval's starting SOC,
@@ -36,7 +36,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from .battery import RintParams, rint
+from .battery import RintParams, rint_soc
 from .errors import OptionError, did_you_mean
 from .genset import GensetParams
 
@@ -109,7 +109,7 @@ def soc_path(prob: Problem, power_w: F64, dt_s: F64, soc0: float) -> F64:
     exactly the SOC the chain will compute for their schedule."""
     if prob.plant is not None:
         return prob.plant(power_w, dt_s, soc0)
-    return rint(prob.battery, power_w, dt_s, soc0).soc
+    return rint_soc(prob.battery, power_w, dt_s, soc0)
 
 
 def battery_step(p: RintParams, soc: F64 | float, power_w: F64, dt_s: F64 | float,

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from . import kernels
 from .cycle import Cycle, discretise, load_cycle
 from .errors import QsimError, VehicleError, did_you_mean
 from .output import atomic_write
@@ -492,6 +493,7 @@ class SweepContext:
     cycles: list[Cycle]
     chunk: int | None = None
     intervals: list = field(default_factory=list)
+    kernels: str = "numpy"  # the battery solver (qsim.kernels.for_sweep), the same in every worker
 
     def __post_init__(self) -> None:
         if not self.intervals:
@@ -499,7 +501,13 @@ class SweepContext:
 
 
 def run_block(ctx: SweepContext, lo: int, hi: int) -> dict[str, Any]:
-    """Rows (variant-major, then cycle) for the variants ``lo:hi``, as columns."""
+    """Rows (variant-major, then cycle) for the variants ``lo:hi``, as columns (with the sweep's
+    battery solver, :mod:`qsim.kernels`)."""
+    with kernels.using(ctx.kernels):
+        return _run_block(ctx, lo, hi)
+
+
+def _run_block(ctx: SweepContext, lo: int, hi: int) -> dict[str, Any]:
     plan = ctx.plan
     codes = ctx.codes[lo:hi]
     m = hi - lo
@@ -571,6 +579,7 @@ class SweepReport:
     plan_reason: str
     executor: str
     vehicle_seconds_per_s: float = float("nan")  # variants run × cycle duration / wall time
+    battery_solver: str = "numpy"  # qsim.kernels: "numpy" (array passes) or "numba" (compiled)
 
 
 def default_part_size(n: int, workers: int) -> int:
@@ -635,10 +644,11 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
                 "units_json": json.dumps(manifest["units"])}
         total = sum(hi - lo for lo, hi in todo)
         done = failed = 0
+        solver = kernels.for_sweep(total * sum(c.time_s.size - 1 for c in cycles))
         if progress:
             progress(0, total)
         if todo:
-            ctx = SweepContext(plan=plan, codes=codes, cycles=cycles, chunk=chunk)
+            ctx = SweepContext(plan=plan, codes=codes, cycles=cycles, chunk=chunk, kernels=solver)
             for (lo, hi), block in executor.run(run_block, ctx, todo):
                 failed += block.pop("_failed_variants")
                 write_part(ds, lo, hi, to_table(block, schema, meta))
@@ -652,7 +662,7 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
     return SweepReport(path=Path(output), n_variants=n, n_cycles=len(cycles), n_run=done, n_failed=failed,
                        elapsed_s=elapsed, mode=plan.mode, plan_reason=plan.reason, executor=executor.name,
                        vehicle_seconds_per_s=done * sum(c.duration_s for c in cycles) / elapsed if elapsed > 0
-                       else float("nan"))
+                       else float("nan"), battery_solver=solver)
 
 
 def read_results(path: str | Path):

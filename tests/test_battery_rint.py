@@ -1,5 +1,9 @@
 """qsim.battery (rint): the exact Rint quadratic, charge bookkeeping, the SOC trajectory and limits.
 
+Every test runs with both SOC solvers — the array fixed point and the compiled step-by-step solver
+of :mod:`qsim.rint_kernel` (``QSIM_KERNELS=numpy`` / ``numba``) — and the last tests compare the two
+with each other and with a plain per-step loop.
+
 Tolerances: ``rel=1e-12…1e-14`` (and ``atol`` of the same order) are round-off — the expected value
 is computed by hand from the same inputs in a different order of operations; wider ones are
 explained where they are used.
@@ -12,9 +16,17 @@ import pytest
 
 import qsim
 from builders import bev_file
-from qsim.battery import CellTable, RintParams, rint
+from qsim.battery import CellTable, RintParams, rint, rint_soc
 
 NS = 100  # cells in series
+
+
+@pytest.fixture(autouse=True, params=["numpy", "numba"])
+def solver(request, monkeypatch):
+    if request.param == "numba":
+        pytest.importorskip("numba")
+    monkeypatch.setenv("QSIM_KERNELS", request.param)
+    return request.param
 
 
 def pack(ocv=(3.7, 3.7), r_cell=0.002, capacity_ah=50.0, eta_c=1.0, n_p=1, **kw) -> RintParams:
@@ -157,3 +169,101 @@ def test_cell_table_is_interpolated_in_temperature(tmp_path):
     # 25 °C lies 3/4 of the way from 10 °C to 30 °C
     assert float(b.ocv_v(np.array(0.5))) == pytest.approx(NS * (0.25 * 3.7 + 0.75 * 3.9), rel=1e-12)
     assert float(b.resistance_ohm(np.array(0.5), np.array(False))) == pytest.approx(NS * 0.0025, rel=1e-12)
+
+
+# --- the two SOC solvers against a plain per-step loop and against each other ---------------------
+
+def steep_pack(**kw) -> RintParams:
+    """A pack whose OCV and resistance vary along SOC (five table points, different charge and
+    discharge resistance), small enough that SOC moves by tens of percent in a few minutes."""
+    soc = np.array([0.0, 0.1, 0.5, 0.9, 1.0])
+    cell = CellTable(soc=soc, ocv_v=np.array([3.0, 3.4, 3.7, 4.0, 4.2]),
+                     r_discharge_ohm=np.array([0.006, 0.004, 0.003, 0.0032, 0.0035]),
+                     r_charge_ohm=np.array([0.005, 0.0045, 0.0035, 0.004, 0.006]), capacity_ah=5.0,
+                     coulombic_efficiency=0.97)
+    return RintParams(cell=cell, cells_series=NS, cells_parallel=1, **kw)
+
+
+def step_loop(p: RintParams, power_w, dt_s, soc0):
+    """The defining equations written as the obvious loop over intervals (reference only): in each
+    interval iterate ``I = 2P / (OCV + √(OCV² − 4RP))`` at the mid-point SOC ``SOC₀ − ½·η·I·Δt/Q``
+    until the current stops changing; an infeasible interval's SOC follows the current ``OCV/2R``
+    while the SOC the next OCV sees follows the iterated current (the array solver's convention)."""
+    q = p.capacity_c
+    s_seen = s_rep = float(soc0)
+    soc, cur = [], []
+    for pw, h in zip(power_w, dt_s):
+        c = (p.eta_c if pw < 0 else 1.0) * h / q
+        i = 0.0
+        for _ in range(200):
+            sm = s_seen - 0.5 * c * i
+            ocv = float(p.ocv_v(np.array(sm)))
+            r = float(p.resistance_ohm(np.array(sm), np.array(pw < 0)))
+            disc = ocv * ocv - 4 * r * pw
+            new = 2 * pw / (ocv + np.sqrt(max(disc, 0.0)))
+            if new == i:
+                break
+            i = new
+        s_seen -= c * i
+        if disc < 0:
+            i = ocv / (2 * r)
+        s_rep -= c * i
+        soc.append(s_rep)
+        cur.append(i)
+    return np.array(soc), np.array(cur)
+
+
+def test_both_solvers_follow_the_per_step_definition():
+    p = steep_pack()
+    rng = np.random.default_rng(5)
+    n = 400
+    power = rng.uniform(-25e3, 40e3, n)
+    power[::37] = 150e3  # beyond OCV²/4R at low SOC: infeasible intervals, whose SOC follows OCV/2R
+    dt = rng.uniform(0.5, 2.0, n)
+    soc_ref, cur_ref = step_loop(p, power, dt, 0.9)
+    b = rint(p, power, dt, 0.9, tol=1e-13)
+    assert b.over_power.any() and soc_ref.min() < 0.1  # both the infeasible branch and the steep end are used
+    # the reference iterates each interval to a fixed point; both solvers converge to it within
+    # their tolerance (1e-13 of the largest current), i.e. round-off over 400 intervals
+    np.testing.assert_allclose(b.current_a, cur_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.soc, soc_ref, rtol=0, atol=1e-12)
+    # the strategies' SOC-only view is the same solve
+    np.testing.assert_array_equal(rint_soc(p, power, dt, 0.9, tol=1e-13), b.soc)
+
+
+def _solve_with(mode, monkeypatch, *args, **kw):
+    monkeypatch.setenv("QSIM_KERNELS", mode)
+    return rint(*args, **kw)
+
+
+def test_the_compiled_solver_equals_the_array_solver_on_design_variants(monkeypatch):
+    pytest.importorskip("numba")
+    # 6 variants with their own pack size (cells in series and parallel on the leading axis, as a
+    # sweep stacks them), own initial SOC and power scale; SOC runs past the table's ends (clamped)
+    rng = np.random.default_rng(8)
+    n_var, n = 6, 500
+    base = steep_pack(capacity_ah=2.0)
+    from dataclasses import replace
+    p = replace(base, cells_series=np.array([[80.0], [90.0], [100.0], [110.0], [120.0], [100.0]]),
+                cells_parallel=np.array([[1.0], [1.0], [2.0], [1.0], [1.0], [3.0]]))
+    power = rng.uniform(-25e3, 45e3, (n_var, n)) * np.linspace(0.6, 1.4, n_var)[:, None]
+    dt = rng.uniform(0.5, 1.5, n)
+    soc0 = np.array([0.95, 0.9, 0.7, 0.99, 0.5, 0.3])
+    a = _solve_with("numpy", monkeypatch, p, power, dt, soc0, tol=1e-13)
+    b = _solve_with("numba", monkeypatch, p, power, dt, soc0, tol=1e-13)
+    assert (a.soc < 0.0).any() and a.over_power.any()  # the clamped end and infeasible intervals occur
+    for name in ("current_a", "ocv_v", "resistance_ohm", "terminal_power_w", "internal_loss_w",
+                 "coulombic_loss_w", "stored_power_w", "unserved_w"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(), err_msg=name)
+    np.testing.assert_allclose(b.soc, a.soc, rtol=0, atol=1e-12)
+    for flag in ("over_power", "over_current", "soc_out_of_window", "voltage_out_of_range"):
+        assert np.array_equal(getattr(a, flag), getattr(b, flag)), flag
+
+
+def test_a_bad_solver_choice_is_an_error(monkeypatch):
+    from qsim.errors import OptionError
+
+    monkeypatch.setenv("QSIM_KERNELS", "fortran")
+    with pytest.raises(OptionError, match="QSIM_KERNELS"):
+        rint(pack(), np.array([1e3]), np.array([1.0]), 0.5)

@@ -48,7 +48,7 @@ def test_run_table():
     assert "Where the energy goes" in res.stdout and "aerodynamic drag" in res.stdout
 
 
-def test_run_json_bev():
+def test_run_json_bev(monkeypatch):
     s = run_json("compact_bev", "udds")
     assert RUN_FIELDS <= set(s)
     udds = qsim.load_cycle("udds")
@@ -64,7 +64,10 @@ def test_run_json_bev():
     assert set(s["losses_j"]) <= set(SINKS)
     assert abs(s["balance_residual_j"]) < 1e-9 * s["battery_j"]
     assert s["trace_miss_s"] == 0.0
-    # the JSON is Result.summary() of the Python API
+    # the JSON is Result.summary() of the Python API — with the same battery solver: `qsim run` uses
+    # the array solver, the API the compiled one when numba is installed (they agree within their
+    # 1e-10 tolerance, tests/test_battery_rint.py)
+    monkeypatch.setenv("QSIM_KERNELS", "numpy")
     api = qsim.simulate(qsim.load_vehicle("compact_bev"), qsim.load_cycle("udds")).summary()
     assert s["battery_j"] == pytest.approx(api["battery_j"], rel=1e-12)
     assert s["losses_j"] == pytest.approx(api["losses_j"], rel=1e-12)

@@ -275,3 +275,37 @@ def test_regeneration_never_exceeds_the_energy_released(bundled, efficiency_cars
     assert r.summary()["regen_j"] <= float(np.sum(released * dt)) * (1 + 1e-9) + 1e-6
     charged = float(np.sum(np.maximum(-r.flows.battery.terminal_power_w, 0.0) * dt))
     assert charged <= float(np.sum(released * dt)) * (1 + 1e-9) + 1e-6
+
+
+# --- the compiled Rint solver solves the array solver's equations ------------------------------
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.floats(-60e3, 80e3), min_size=2, max_size=60), st.floats(0.02, 1.0),
+       st.floats(0.3, 3.0), st.integers(60, 140))
+def test_compiled_and_array_rint_solvers_agree(powers, soc0, dt, cells):
+    pytest.importorskip("numba")
+    import os
+
+    from qsim.battery import rint
+
+    from dataclasses import replace
+
+    p = replace(qsim.load_vehicle("compact_bev").battery, cells_series=float(cells))
+    power = np.array(powers)
+    dts = np.full(power.size, dt)
+    old = os.environ.get("QSIM_KERNELS")
+    try:
+        os.environ["QSIM_KERNELS"] = "numpy"
+        a = rint(p, power, dts, soc0, tol=1e-13)
+        os.environ["QSIM_KERNELS"] = "numba"
+        b = rint(p, power, dts, soc0, tol=1e-13)
+    finally:
+        os.environ.pop("QSIM_KERNELS") if old is None else os.environ.__setitem__("QSIM_KERNELS", old)
+    scale = 1.0 + np.abs(a.current_a).max()
+    np.testing.assert_allclose(b.current_a, a.current_a, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(b.soc, a.soc, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.terminal_power_w, a.terminal_power_w, rtol=0,
+                               atol=1e-9 * (1.0 + np.abs(a.terminal_power_w).max()))
+    # an interval at the edge of feasibility (OCV² = 4RP within round-off) may flip either way
+    margin = np.abs(a.ocv_v**2 - 4 * a.resistance_ohm * power) > 1e-9 * a.ocv_v**2
+    assert np.array_equal(a.over_power[margin], b.over_power[margin])

@@ -1,0 +1,88 @@
+"""Which solver the battery's sequential state uses: vectorised array passes, or compiled step by step.
+
+Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-10 tolerance): the
+array fixed point of :func:`qsim.battery.rint` (numpy only) and the compiled loop of
+:mod:`qsim.rint_kernel` (``numba``, the ``qsim[fast]`` extra), about 4× faster per interval. The
+compiled one has a start-up cost, though: importing numba and loading the machine code takes about
+1.4 s per process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
+
+``QSIM_KERNELS`` (environment)
+    ``auto`` (default): the array solver, except in a sweep (``qsim sweep``, :func:`qsim.sweep.run_sweep`)
+    of at least :data:`AUTO_MIN_INTERVALS` variant-intervals when numba is installed;
+    ``numba``: always the compiled solver (an error if numba is missing) — for your own loops of
+    in-process runs, and what ``benchmarks/`` measures as "compiled";
+    ``numpy``: always the array solver.
+
+A sweep decides once (:func:`for_sweep`) and hands its choice to its workers in the sweep context,
+so worker processes need no environment of their own.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+from .errors import OptionError
+
+MODES = ("auto", "numpy", "numba")
+AUTO_MIN_INTERVALS = 4_000_000  # ≈ 3 000 UDDS variants: where the compiled solver's start-up pays
+_active = [False]  # the compiled solver is in use for the current sweep (auto mode)
+
+
+def mode() -> str:
+    """The choice in ``QSIM_KERNELS`` (``auto`` when unset)."""
+    m = os.environ.get("QSIM_KERNELS", "").strip().lower() or "auto"
+    if m not in MODES:
+        raise OptionError(f"QSIM_KERNELS={m!r} is not a solver choice", fix=f"set it to one of {', '.join(MODES)}")
+    return m
+
+
+def _compiled():
+    try:
+        from . import rint_kernel
+    except ImportError as exc:
+        return None, str(exc)
+    return rint_kernel.solve, ""
+
+
+def available() -> bool:
+    """Whether the compiled solver can be used (numba importable)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def rint_solver():
+    """The compiled Rint SOC solver (:func:`qsim.rint_kernel.solve`), or ``None`` for the array passes."""
+    m = mode()
+    if m == "numpy" or (m == "auto" and not _active[0]):
+        return None
+    solve, why = _compiled()
+    if solve is None and m == "numba":
+        raise OptionError(f"QSIM_KERNELS=numba but numba cannot be imported ({why})",
+                          fix="pip install 'qsim[fast]', or unset QSIM_KERNELS")
+    return solve
+
+
+def for_sweep(n_intervals: int) -> str:
+    """The solver a sweep of ``n_intervals`` variant-intervals (variants × cycle intervals) uses:
+    ``"numba"`` or ``"numpy"`` (see the module docstring)."""
+    m = mode()
+    if m == "auto":
+        return "numba" if n_intervals >= AUTO_MIN_INTERVALS and available() else "numpy"
+    return m
+
+
+@contextlib.contextmanager
+def using(choice: str) -> Iterator[None]:
+    """Within the block, ``auto`` mode uses the solver ``choice`` (``"numba"`` or ``"numpy"``); an
+    explicit ``QSIM_KERNELS`` still wins."""
+    old = _active[0]
+    _active[0] = choice == "numba"
+    try:
+        yield
+    finally:
+        _active[0] = old

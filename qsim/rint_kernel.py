@@ -1,0 +1,178 @@
+"""Compiled solver of the Rint pack's SOC path (optional: needs ``numba``, the ``qsim[fast]`` extra).
+
+The state of a battery is truly sequential: the OCV and resistance of an interval are taken at its
+mid-point SOC, which depends on every current before it *and* on its own current. Without a
+compiler, :func:`qsim.battery.rint` solves this as a fixed point over the whole array (about six
+vectorised passes). This module solves the same equations step by step, which is exact in one
+sweep of the trace:
+
+    SOC_mid,k = SOC_{k-1} − ½·c_k·I_k,      c_k = η_k·Δt_k / Q      (η_k = η_c while charging, else 1)
+    I_k       = 2·P_k / (OCV(SOC_mid,k) + √(OCV² − 4·R(SOC_mid,k)·P_k))
+    SOC_k     = SOC_{k-1} − c_k·I_k
+
+Within an interval the equation for ``I_k`` is again a fixed point, but its contraction factor is
+the SOC change of half an interval times dOCV/dSOC / OCV (≈ 1e-5 for a car pack), so two or three
+evaluations reach round-off; each interval stops when the error estimated from the last two changes
+is below ``tol`` of its current (1e-10 by default: the array solver's tolerance, which it applies
+relative to the largest current of the trajectory).
+
+Infeasible intervals (``OCV² < 4·R·P``, more power than the pack can give) follow the array solver
+exactly: the SOC the OCV is evaluated at carries the current ``2·P/OCV`` the iteration uses there,
+while the reported SOC carries the current of maximum power ``OCV/2R`` — so both solvers return
+the same numbers within the array solver's tolerance (``tests/test_battery_rint.py`` checks it).
+
+Interpolation is ``numpy.interp``'s: linear between table points, clamped at the ends; the search
+starts from the previous interval's table segment. Variants (rows) are independent and solved one
+after the other. Measured: about 90 ns per interval and variant on the development machine (two
+evaluations on average), against some 350 ns for the array solver's six passes.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def _interp(x, xp, fp, slope, j):
+    """``numpy.interp(x, xp, fp)`` searching from index ``j`` (the previous step's); returns (y, j)."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0], j
+    if x >= xp[n - 1]:
+        return fp[n - 1], j
+    while j > 0 and x < xp[j]:
+        j -= 1
+    while j < n - 2 and x >= xp[j + 1]:
+        j += 1
+    return fp[j] + slope[j] * (x - xp[j]), j
+
+
+@numba.njit(cache=True, nogil=True)
+def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, infeasible_out):
+    """Solve the rows of ``power`` (M, T) in place into ``out`` (4, M, T: OCV, R, current, SOC at
+    the end) and ``infeasible_out`` (M, T) (see the module text).
+
+    ``dt`` (M, T) or (1, T) interval lengths; ``soc0`` (M,) or (1,) initial SOC; ``rows`` (M, 4) or
+    (1, 4) the pack per row (:func:`row_params`): SOC change per coulomb on discharge ``1/Q`` and
+    on charge ``η_c/Q``, cells in series, series/parallel; ``tol`` the error allowed in each
+    current, relative to it; ``xs, ocv_t, ocv_s`` the OCV table (SOC, volts, slopes);
+    ``xr, r_t, r_s`` the resistance table with the charge branch shifted by +2 in SOC.
+
+    Per interval the iteration starts from the current the previous interval's terminal voltage
+    would give (``P/V``); since it contracts geometrically, the error left after an evaluation is
+    estimated as ``d²/d_prev`` (the last two changes), and the row stops when that is below
+    ``tol`` of its current — two or three evaluations on a car pack.
+    """
+    m, t = power.shape
+    for i in range(m):
+        j = i if rows.shape[0] > 1 else 0
+        d_row = i if dt.shape[0] > 1 else 0
+        s_iter = soc0[i if soc0.shape[0] > 1 else 0]
+        s_rep = s_iter
+        a = 0
+        ar = 0
+        kv = rows[j, 2]
+        kr = rows[j, 3]
+        v_prev = 0.0
+        for k in range(t):
+            p = power[i, k]
+            charging = p < 0.0
+            c = rows[j, 1 if charging else 0] * dt[d_row, k]
+            shift = 2.0 if charging else 0.0
+            cur = p / v_prev if v_prev > 0.0 else 0.0
+            d_old = -1.0  # no change measured yet
+            o = 0.0
+            r = 0.0
+            disc = 0.0
+            for _ in range(100):
+                sm = s_iter - 0.5 * c * cur
+                o, a = _interp(sm, xs, ocv_t, ocv_s, a)
+                o *= kv
+                r, ar = _interp(sm + shift, xr, r_t, r_s, ar)
+                r *= kr
+                disc = o * o - 4.0 * r * p
+                new = 2.0 * p / (o + (np.sqrt(disc) if disc > 0.0 else 0.0))
+                d = abs(new - cur)
+                cur = new
+                if d * d <= tol * (1.0 + abs(new)) * d_old or d == 0.0:
+                    break
+                d_old = d
+            s_iter -= c * cur
+            infeasible = disc < 0.0
+            if infeasible:
+                cur = o / (2.0 * r)
+            s_rep -= c * cur
+            v_prev = o - r * cur
+            out[0, i, k] = o
+            out[1, i, k] = r
+            out[2, i, k] = cur
+            out[3, i, k] = s_rep
+            infeasible_out[i, k] = infeasible
+
+
+def tables(soc, ocv_v, r_x, r_ohm) -> tuple[np.ndarray, ...]:
+    """The OCV and resistance tables as the kernel takes them: contiguous, with per-segment slopes
+    (a repeated table point gives slope 0; np.interp never uses that empty segment)."""
+    out = []
+    for x, y in ((soc, ocv_v), (r_x, r_ohm)):
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = np.diff(y) / np.diff(x)
+        out += [x, y, np.where(np.isfinite(slope), slope, 0.0)]
+    return tuple(out)
+
+
+def row_params(q_c, eta_c, cells_series, series_per_parallel) -> np.ndarray:
+    """The pack per row for :func:`soc_path`: (K, 4) of ``1/Q, η_c/Q, cells in series,
+    series/parallel``; K = 1 when every parameter is a scalar, else the number of design variants
+    (parameters shaped like the leading axes, with a trailing 1 as variants are stacked)."""
+    cols = [np.asarray(v, dtype=np.float64) for v in (1.0 / np.asarray(q_c, dtype=np.float64),
+                                                       np.divide(eta_c, q_c), cells_series, series_per_parallel)]
+    cols = [c[..., 0] if c.ndim and c.shape[-1] == 1 else c for c in cols]
+    lead = np.broadcast_shapes(*(c.shape for c in cols))
+    return np.ascontiguousarray(np.stack([np.broadcast_to(c, lead).reshape(-1) for c in cols], axis=-1))
+
+
+def _writable(a) -> np.ndarray:
+    """A C-contiguous, writable float64 array (the one array type the kernel is compiled for; a
+    read-only view, e.g. from ``broadcast_to``, would make numba compile a second version)."""
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
+def solve(power_w, dt_s, soc_start, rows, table, tol=1e-10):
+    """Run :func:`soc_path` on ``power_w`` (leading axes flattened to rows); ``rows`` from
+    :func:`row_params` (one row, or one per variant), ``table`` from :func:`tables`.
+
+    Returns ``(ocv_v, resistance_ohm, current_a, soc_end, infeasible)`` shaped like ``power_w``; the
+    current is already the current of maximum power on infeasible intervals.
+    """
+    shape = power_w.shape
+    t = shape[-1]
+    p = _writable(power_w).reshape(-1, t)
+    m = p.shape[0]
+    if rows.shape[0] not in (1, m):
+        raise ValueError(f"{rows.shape[0]} pack rows for {m} power rows")
+    dt = np.asarray(dt_s, dtype=np.float64)
+    dt = _writable(np.broadcast_to(dt, shape).reshape(m, t) if dt.ndim > 1 else np.broadcast_to(dt, (1, t)))
+    soc0 = _writable(soc_start).reshape(-1)
+    if soc0.size not in (1, m):
+        raise ValueError(f"{soc0.size} initial SOCs for {m} power rows")
+    out = np.empty((4, m, t))
+    infeasible = np.empty((m, t), dtype=np.bool_)
+    soc_path(p, dt, soc0, rows, tol, *table, out, infeasible)
+    ocv, r, cur, soc = (o.reshape(shape) for o in out)
+    return ocv, r, cur, soc, infeasible.reshape(shape)
+
+
+def _warm() -> None:
+    """Load (or compile, the first time) the kernel now, at import: a sweep's worker server imports
+    this module before it forks its workers, so they start with the machine code in memory."""
+    one = np.ones((1, 1))
+    tab = tables(np.array([0.0, 1.0]), np.array([3.0, 4.0]), np.array([0.0, 1.0, 2.0, 3.0]), np.full(4, 0.01))
+    solve(one, np.ones(1), 0.5, row_params(3600.0, 1.0, 1.0, 1.0), tab)
+
+
+_warm()
