@@ -12,6 +12,7 @@ of a fresh `python -m qsim run ...` process, table and JSON output. Medians are 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
@@ -27,16 +28,25 @@ import qsim  # noqa: E402
 from benchmarks import peer_fastsim  # noqa: E402
 
 
-def time_qsim(vehicle: str, cycle: str, repeats: int) -> dict:
-    veh = qsim.load_vehicle(vehicle)
-    cyc = qsim.load_cycle(cycle)
-    for _ in range(5):
-        qsim.simulate(veh, cyc).summary()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        qsim.simulate(veh, cyc).summary()
-        times.append(time.perf_counter() - t0)
+def time_qsim(vehicle: str, cycle: str, repeats: int, solver: str = "numpy") -> dict:
+    """Median of ``repeats`` runs with the battery solver ``solver`` (``QSIM_KERNELS``)."""
+    old = os.environ.get("QSIM_KERNELS")
+    os.environ["QSIM_KERNELS"] = solver
+    try:
+        veh = qsim.load_vehicle(vehicle)
+        cyc = qsim.load_cycle(cycle)
+        for _ in range(5):
+            qsim.simulate(veh, cyc).summary()
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            qsim.simulate(veh, cyc).summary()
+            times.append(time.perf_counter() - t0)
+    finally:
+        if old is None:
+            os.environ.pop("QSIM_KERNELS")
+        else:
+            os.environ["QSIM_KERNELS"] = old
     return {"median_s": statistics.median(times), "min_s": min(times)}
 
 
@@ -62,17 +72,25 @@ def main(argv=None) -> int:
     if peer_fastsim.available():
         for name in {"zoe", "fusion"}:
             fs[name] = peer_fastsim.time_runs(name, cyc.time_s, cyc.speed_mps, repeats=30)["median_s"]
+    from qsim import kernels
+
+    compiled = kernels.available()
     for ours, peer in pairs:
-        q = time_qsim(ours, args.cycle, args.repeats)["median_s"]
+        q = time_qsim(ours, args.cycle, args.repeats, "numpy")["median_s"]
+        qc = time_qsim(ours, args.cycle, args.repeats, "numba")["median_s"] if compiled else None
         p = fs.get(peer)
-        rows.append((ours, q, peer, p))
+        rows.append((ours, q, qc, peer, p))
     print(f"One {args.cycle} run in-process (median of {args.repeats}; FASTSim {peer_fastsim.fastsim_version()}, "
-          f"median of 30):")
-    print(f"{'qsim vehicle':24s} {'qsim ms':>9s}   {'FASTSim vehicle':16s} {'FASTSim ms':>10s} {'ratio':>7s}")
-    for ours, q, peer, p in rows:
-        ratio = f"{p / q:7.1f}x" if p else "      -"
+          f"median of 30). qsim with the array battery solver (the default) and the compiled one "
+          f"(QSIM_KERNELS=numba, needs qsim[fast]; the conventional car has no traction battery):")
+    print(f"{'qsim vehicle':24s} {'array ms':>9s} {'compiled ms':>12s}   {'FASTSim vehicle':16s} {'FASTSim ms':>10s} "
+          f"{'ratio':>7s}")
+    for ours, q, qc, peer, p in rows:
+        best = min(q, qc) if qc else q
+        ratio = f"{p / best:7.1f}x" if p else "      -"
         pm = f"{p * 1e3:10.2f}" if p else "         -"
-        print(f"{ours:24s} {q * 1e3:9.3f}   {peer:16s} {pm} {ratio}")
+        qcs = f"{qc * 1e3:12.3f}" if qc else "           -"
+        print(f"{ours:24s} {q * 1e3:9.3f} {qcs}   {peer:16s} {pm} {ratio}")
     print()
     print(f"`qsim run` cold start, wall time (median of {args.cold_repeats}):")
     for fmt in ("table", "json"):
