@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .audit import GROUPS, SINKS, Audit
+from .audit import GROUPS, SINKS, Audit, integrate
 from .chain import Flows
 from .cycle import Cycle
 from .vehicle import Vehicle
@@ -44,7 +44,7 @@ class Result:
         fuel_j = _f(e.get("fuel", 0.0))
         fuel_g = fuel_l = co2_g = 0.0
         if fl.engine is not None:
-            fuel_g = _f(np.sum(fl.engine.fuel_rate_gps * iv.dt_s))
+            fuel_g = _f(integrate(fl.engine.fuel_rate_gps, iv.dt_s))
             fuel_l = fuel_g / 1000.0 / veh.engine.density_kgpl
             co2_g = fuel_g * veh.engine.co2_gpg
         battery_j = battery_terminal_j = 0.0
@@ -52,15 +52,15 @@ class Result:
         regen_j = 0.0
         if fl.battery is not None:
             b = fl.battery
-            battery_j = _f(np.sum(b.chemical_power_w * iv.dt_s))
-            battery_terminal_j = _f(np.sum(b.terminal_power_w * iv.dt_s))
+            battery_j = _f(integrate(b.chemical_power_w, iv.dt_s))
+            battery_terminal_j = _f(integrate(b.terminal_power_w, iv.dt_s))
             soc_start = _f(b.soc_start)
             soc_end = _f(b.soc[..., -1])
         if fl.motor is not None:
-            regen_j = _f(np.sum(np.maximum(-fl.motor.mech_power_w, 0.0) * iv.dt_s))
+            regen_j = _f(integrate(np.maximum(-fl.motor.mech_power_w, 0.0), iv.dt_s))
         lim = fl.limits
         missed = lim.missed
-        miss_s = _f(np.sum(np.where(missed, iv.dt_s, 0.0)))
+        miss_s = _f(integrate(missed, iv.dt_s))
         shortfall = lim.shortfall_w
         worst = int(np.argmax(shortfall)) if missed.any() else -1
         losses = self.losses()
@@ -91,7 +91,7 @@ class Result:
             "soc_start": soc_start,
             "soc_end": soc_end,
             "regen_j": regen_j,
-            "traction_j": _f(np.sum(np.maximum(fl.wheel.power_w, 0.0) * iv.dt_s)),
+            "traction_j": _f(integrate(np.maximum(fl.wheel.power_w, 0.0), iv.dt_s)),
             "losses_j": losses,
             "loss_groups_j": {g: sum(losses.get(k, 0.0) for k in ks) for g, ks in GROUPS.items()},
             "sources_j": {k: _f(e[k]) for k in ("fuel", "battery_stored", "unserved") if k in e},

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import auxiliaries as aux_stage
+from .audit import integrate
 from .chain import Flows, battery_flow, electric_drive
 from .cs_correction import J1711_WAIVER, cs_factor, corrected_fuel_j
 from .cycle import Intervals
@@ -122,15 +123,15 @@ def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec, g
     dt = iv.dt_s
     e = veh.engine
     line = veh.genset.line
-    km = float(np.sum(iv.speed_mps * dt)) / 1000.0
-    fuel_j = float(np.sum(gs.fuel_power_w * dt))
-    released_j = float(np.sum(bat.stored_power_w * dt))
+    km = float(integrate(iv.speed_mps, dt)) / 1000.0
+    fuel_j = float(integrate(gs.fuel_power_w, dt))
+    released_j = float(integrate(bat.stored_power_w, dt))
     k = cs_factor(veh.battery, line, prob.soc_target, prob.charge_max_w)
     fuel_cs_j = corrected_fuel_j(fuel_j, released_j, k)
     fuel_cs_g = fuel_cs_j / e.lhv_jpkg * 1e3
     fuel_cs_l = fuel_cs_g * 1e-3 / e.density_kgpl
     soc_start, soc_end = float(bat.soc_start), float(bat.soc[-1])
-    gen_j = float(np.sum(gs.electric_power_w * dt))
+    gen_j = float(integrate(gs.electric_power_w, dt))
     info = dec.info
     out: dict[str, Any] = {
         "strategy": name,

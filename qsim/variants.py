@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .audit import GROUPS, SINKS, SOURCES, Audit, audit
+from .audit import GROUPS, SINKS, SOURCES, Audit, audit, integrate
 from .chain import Flows, evaluate
 from .cycle import Cycle, Intervals, discretise
 from .errors import QsimError
@@ -266,7 +266,7 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
     zero = np.zeros(n)
 
     def tot(power) -> np.ndarray:
-        return _col(np.sum(power * dt, axis=-1), n)
+        return _col(integrate(power, dt), n)
 
     out: dict[str, np.ndarray] = {
         "duration_s": np.full(n, cycle.duration_s),
@@ -302,7 +302,7 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
     missed = np.broadcast_to(lim.missed, (n, iv.n))
     any_miss = missed.any(axis=-1)
     if any_miss.any():
-        out["trace_miss_s"] = np.sum(np.where(missed, dt, 0.0), axis=-1)
+        out["trace_miss_s"] = integrate(missed, dt)
         out["trace_miss_intervals"] = np.count_nonzero(missed, axis=-1).astype(np.int64)
         shortfall = np.broadcast_to(lim.shortfall_w, (n, iv.n))
         worst = np.argmax(shortfall, axis=-1)

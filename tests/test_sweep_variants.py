@@ -37,6 +37,11 @@ def _assert_rows_equal(cols, pos, summary, where=""):
         if exp is None:
             assert np.isnan(got), (where, k)
             continue
+        if k == "balance_residual_j":
+            # the residual is the round-off left after summing ~1e7 J (a few ulp of the throughput):
+            # both must be round-off, but a batch and a single run may round differently
+            assert abs(got) < 1e-12 * summary["throughput_j"] and abs(exp) < 1e-12 * summary["throughput_j"], where
+            continue
         assert got == pytest.approx(exp, rel=RTOL, abs=1e-9), (where, k, got, exp)
     assert (cols["trace_miss_limit"][pos] or None) == summary["trace_miss_limit"], where
     for k, exp in summary["losses_j"].items():
