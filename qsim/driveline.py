@@ -41,12 +41,21 @@ class GearFlow:
 
 def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed_out_radps: F64) -> GearFlow:
     """Input torque, speed and loss of a gear stage for the given output."""
+    spinless = np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
+    if (spinless and p.loss_map is None and np.ndim(ratio) == 0 and ratio == 1.0 and np.ndim(p.efficiency) == 0
+            and p.efficiency == 1.0):
+        # a direct drive (a BEV without a gearbox): input = output, no loss — what the general
+        # formulas below give too, bit for bit, without their eight array passes
+        return GearFlow(input_torque_nm=torque_out_nm, input_speed_radps=speed_out_radps,
+                        loss_w=np.zeros(np.broadcast_shapes(np.shape(torque_out_nm), np.shape(speed_out_radps))))
     w_in = speed_out_radps * ratio
     ideal = torque_out_nm / ratio
     if p.loss_map is not None:
         t_in = ideal + np.abs(p.loss_map(w_in, ideal))
     else:
         t_in = np.where(torque_out_nm >= 0.0, ideal / p.efficiency, ideal * p.efficiency)
+    if spinless:
+        return GearFlow(input_torque_nm=t_in, input_speed_radps=w_in, loss_w=t_in * w_in - torque_out_nm * speed_out_radps)
     turning = w_in > 0.0
     with np.errstate(over="ignore"):  # (a subnormal speed: an infinite spin torque, its power stays P_spin)
         spin = np.where(turning, p.spin_loss_w / np.where(turning, w_in, 1.0), 0.0)

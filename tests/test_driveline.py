@@ -76,6 +76,18 @@ def test_constant_efficiency_stage_by_hand():
     np.testing.assert_allclose(g.loss_w, [400 * 50 * (1 / 0.95 - 1), 400 * 50 * 0.05, 0.0], rtol=1e-12)
 
 
+def test_a_direct_drive_passes_torque_and_speed_through():
+    # ratio 1, efficiency 1, no spin loss (a BEV without a gearbox): nothing changes, nothing is lost,
+    # for one interval array or a stack of variants
+    for t_out, w_out in ((arr(250.0, -80.0, 0.0), arr(300.0, 0.0, 12.0)),
+                         (np.array([[10.0, -5.0]]), np.array([[3.0, 4.0], [5.0, 6.0]]))):
+        g = gear_stage(GearStageParams(), 1.0, t_out, w_out)
+        np.testing.assert_array_equal(np.broadcast_to(g.input_torque_nm, g.loss_w.shape),
+                                      np.broadcast_to(t_out, g.loss_w.shape))
+        np.testing.assert_array_equal(g.input_speed_radps, w_out)
+        assert g.loss_w.shape == np.broadcast_shapes(t_out.shape, w_out.shape) and not g.loss_w.any()
+
+
 def test_spin_loss_only_while_turning():
     p = GearStageParams(efficiency=1.0, spin_loss_w=150.0)
     g = gear_stage(p, 4.0, arr(100.0, 0.0, 50.0), arr(10.0, 10.0, 0.0))
