@@ -72,8 +72,9 @@ def cli() -> None:
     A backward quasi-static calculator: from a prescribed speed trace it works back from the wheels
     through final drive, gearbox, motor or engine, power bus and battery.
 
-    Environment: QSIM_KERNELS=auto|numpy|numba picks the battery SOC solver (auto: the array
-    solver, and the compiled one, when numba is installed, for sweeps of 4 million intervals or more).
+    Environment: QSIM_KERNELS picks the battery SOC solver. auto (default): the array solver,
+    except in sweeps of 4 million variant-intervals or more when numba is installed (pip install
+    'qsim[fast]'), which take the compiled one; numba or numpy: always that one.
 
     \b
     Example:

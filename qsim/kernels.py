@@ -41,13 +41,14 @@ def mode() -> str:
 def _compiled():
     try:
         from . import rint_kernel
-    except ImportError as exc:
-        return None, str(exc)
+    except Exception as exc:  # numba missing, or it cannot compile or cache here (read-only install)
+        return None, f"{type(exc).__name__}: {exc}"
     return rint_kernel.solve, ""
 
 
 def available() -> bool:
-    """Whether the compiled solver can be used (numba importable)."""
+    """Whether the compiled solver can be used (numba importable; a sweep that then fails to load
+    the solver falls back to the array one)."""
     try:
         import numba  # noqa: F401
     except ImportError:
@@ -62,8 +63,9 @@ def rint_solver():
         return None
     solve, why = _compiled()
     if solve is None and m == "numba":
-        raise OptionError(f"QSIM_KERNELS=numba but numba cannot be imported ({why})",
-                          fix="pip install 'qsim[fast]', or unset QSIM_KERNELS")
+        raise OptionError(f"QSIM_KERNELS=numba but the compiled solver cannot be loaded ({why})",
+                          fix="pip install 'qsim[fast]' (if numba is installed: set NUMBA_CACHE_DIR to a "
+                              "writable folder), or unset QSIM_KERNELS")
     return solve
 
 
