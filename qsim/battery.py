@@ -105,6 +105,12 @@ class RintParams:
         return row_params(self.capacity_c, self.eta_c, self.cells_series,
                           np.divide(self.cells_series, self.cells_parallel))
 
+    @cached_property
+    def _pack_tables(self) -> tuple[F64, F64]:
+        """The OCV table and the (discharge, charge) resistance table scaled to the pack, when
+        ``cells_series`` and ``cells_parallel`` are scalars."""
+        return self.cells_series * self.cell.ocv_v, self.cells_series / self.cells_parallel * self._r_table[1]
+
     def resistance_ohm(self, soc: F64, charging: NDArray[np.bool_]) -> F64:
         x, r = self._r_table
         return self.cells_series / self.cells_parallel * np.interp(soc + 2.0 * charging, x, r)
@@ -219,19 +225,34 @@ def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging, eff, 
 
 def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, eff, tol: float, max_iter: int):
     """The array solver: currents from OCV, SOC by a cumulative sum, OCV again, until the currents
-    move by less than ``tol`` of their largest value (see the module docstring)."""
+    move by less than ``tol`` of their largest value (see the module docstring). Pack scalings that
+    are the same for every row are folded into the tables once."""
     q = p.capacity_c
+    ns = p.cells_series
+    kr = np.divide(ns, p.cells_parallel)
+    soc_x, x_r = p.cell.soc, p._r_table[0]
+    if np.ndim(ns) == 0 and np.ndim(kr) == 0:
+        ocv_tab, r_tab = p._pack_tables
+        ns = kr = None
+    else:
+        ocv_tab, r_tab = p.cell.ocv_v, p._r_table[1]
+    shift = np.where(charging, 2.0, 0.0)  # the charge branch of the resistance table sits at SOC + 2
+    c = eff * dt_s / q  # SOC change per ampere over each interval
+    two_p = 2.0 * power_w
+    four_p = 4.0 * power_w
     soc_mid = np.broadcast_to(soc_start, power_w.shape)
     current = None
     for _ in range(max_iter):
-        ocv = p.ocv_v(soc_mid)
-        r = p.resistance_ohm(soc_mid, charging)
-        disc = ocv * ocv - 4.0 * r * power_w
-        root = np.sqrt(np.maximum(disc, 0.0))
-        new = 2.0 * power_w / (ocv + root)
-        dq = eff * new * dt_s
-        soc_end = soc_start - np.cumsum(dq, axis=-1) / q
-        soc_mid = soc_end + 0.5 * dq / q
+        ocv = np.interp(soc_mid, soc_x, ocv_tab)
+        r = np.interp(soc_mid + shift, x_r, r_tab)
+        if ns is not None:
+            ocv = ns * ocv
+            r = kr * r
+        disc = ocv * ocv - r * four_p
+        new = two_p / (ocv + np.sqrt(np.maximum(disc, 0.0)))
+        dsoc = new * c
+        soc_end = soc_start - np.cumsum(dsoc, axis=-1)
+        soc_mid = soc_end + 0.5 * dsoc
         done = current is not None and float(np.abs(new - current).max()) <= tol * (1.0 + float(np.abs(new).max()))
         current = new
         if done:
@@ -239,7 +260,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
     # The last pass's OCV and R (at the previous trajectory's mid-points, equal to the converged one
     # within ``tol``) are used for every energy line, so the per-interval identities hold exactly.
     infeasible = disc < 0.0
-    current = np.where(infeasible, ocv / (2.0 * r), current)
     if infeasible.any():
-        soc_end = soc_start - np.cumsum(eff * current * dt_s, axis=-1) / q
+        current = np.where(infeasible, ocv / (2.0 * r), current)
+        soc_end = soc_start - np.cumsum(current * c, axis=-1)
     return ocv, r, current, soc_end, infeasible
