@@ -24,9 +24,9 @@ again — which converges in a few passes because OCV varies slowly with SOC (th
 contraction with factor ≈ (dOCV/dSOC)·ΔSOC/OCV ≪ 1); it stops when the currents change by less
 than 1e-10 of their largest value. Every pass is fully vectorised. The OCV and R of the last pass
 are used for every energy line, so the per-interval identities hold exactly whatever the tolerance.
-With numba installed (the ``fast`` extra) the same equations are solved step by step by a compiled
-loop instead (:mod:`qsim.rint_kernel`, chosen by :mod:`qsim.kernels`), about 4× faster for one
-cycle and more for a batch of variants; the two agree within the fixed point's tolerance.
+With numba installed (the ``fast`` extra) a compiled loop can solve the same equations step by
+step instead (:mod:`qsim.rint_kernel`; :mod:`qsim.kernels` says when it is used: large sweeps, or
+on request), 3–4× faster per interval; the two agree within the fixed point's tolerance.
 
 Reference for the model: Johnson, V. H. (2002), "Battery performance models in ADVISOR",
 J. Power Sources 110, 321–329.

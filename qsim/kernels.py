@@ -2,7 +2,7 @@
 
 Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-10 tolerance): the
 array fixed point of :func:`qsim.battery.rint` (numpy only) and the compiled loop of
-:mod:`qsim.rint_kernel` (``numba``, the ``qsim[fast]`` extra), about 4× faster per interval. The
+:mod:`qsim.rint_kernel` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. The
 compiled one has a start-up cost, though: importing numba and loading the machine code takes about
 1.4 s per process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
 

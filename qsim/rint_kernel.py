@@ -24,7 +24,7 @@ the same numbers within the array solver's tolerance (``tests/test_battery_rint.
 Interpolation is ``numpy.interp``'s: linear between table points, clamped at the ends; the search
 starts from the previous interval's table segment. Variants (rows) are independent and solved one
 after the other. Measured: about 90 ns per interval and variant on the development machine (two
-evaluations on average), against some 350 ns for the array solver's six passes.
+evaluations on average), against some 300 ns for the array solver's six or seven passes.
 """
 
 from __future__ import annotations
