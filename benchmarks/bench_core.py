@@ -4,7 +4,8 @@
 
 In-process timing covers `qsim.simulate(vehicle, cycle)` with the vehicle and cycle already loaded
 (discretisation, chain, audit; the summary dict is built too) — the same scope as FASTSim's
-`SimDrive.run()` timed by `benchmarks.peer_fastsim.time_runs`. FASTSim 3 runs its bundled Renault
+`SimDrive.run()` timed by `benchmarks.peer_fastsim.time_runs` — with both battery solvers, and all
+runs interleaved so that the medians and ratios see the same (drifting) machine. FASTSim 3 runs its bundled Renault
 Zoe (battery-electric) and Ford Fusion (conventional) on the same trace. Cold start is the wall time
 of a fresh `python -m qsim run ...` process, table and JSON output. Medians are reported.
 """
@@ -28,26 +29,54 @@ import qsim  # noqa: E402
 from benchmarks import peer_fastsim  # noqa: E402
 
 
-def time_qsim(vehicle: str, cycle: str, repeats: int, solver: str = "numpy") -> dict:
-    """Median of ``repeats`` runs with the battery solver ``solver`` (``QSIM_KERNELS``)."""
+def _timed(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def interleaved(pairs, cycle: str, repeats: int, blocks: int = 30) -> dict:
+    """Medians of qsim runs (array and, if numba is installed, compiled battery solver) taken in
+    ``blocks`` interleaved rounds — ``repeats // blocks`` runs per vehicle and solver each, the
+    solvers alternating — so that both solvers see the same machine (this shared VM's speed drifts by
+    up to 2× within seconds); FASTSim's runs (15 consecutive ones per peer vehicle right before and
+    15 right after, its warm steady state: interleaved with qsim it measured ~30 % slower) bracket
+    them."""
+    from qsim import kernels
+
+    solvers = ["numpy", "numba"] if kernels.available() else ["numpy"]
+    cyc = qsim.load_cycle(cycle)
+    vehicles = {ours: qsim.load_vehicle(ours) for ours, _ in pairs}
+    peers = sorted({peer for _, peer in pairs}) if peer_fastsim.available() else []
     old = os.environ.get("QSIM_KERNELS")
-    os.environ["QSIM_KERNELS"] = solver
+    times: dict = {key: [] for key in [(o, m) for o in vehicles for m in solvers] + peers}
     try:
-        veh = qsim.load_vehicle(vehicle)
-        cyc = qsim.load_cycle(cycle)
-        for _ in range(5):
-            qsim.simulate(veh, cyc).summary()
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            qsim.simulate(veh, cyc).summary()
-            times.append(time.perf_counter() - t0)
+        for ours, veh in vehicles.items():  # warm-up: map caches, the compiled kernel
+            for m in solvers:
+                os.environ["QSIM_KERNELS"] = m
+                for _ in range(5):
+                    qsim.simulate(veh, cyc).summary()
+        per = max(1, repeats // blocks)
+
+        def fastsim_block() -> None:
+            for peer in peers:
+                r = peer_fastsim.time_runs(peer, cyc.time_s, cyc.speed_mps, repeats=15, warmup=2)
+                times[peer].extend(r["times_s"])
+
+        fastsim_block()
+        for _ in range(blocks):
+            for ours, veh in vehicles.items():
+                for _ in range(per):
+                    for m in solvers:
+                        os.environ["QSIM_KERNELS"] = m
+                        times[(ours, m)].append(_timed(lambda: qsim.simulate(veh, cyc).summary()))
+        fastsim_block()
     finally:
         if old is None:
-            os.environ.pop("QSIM_KERNELS")
+            os.environ.pop("QSIM_KERNELS", None)
         else:
             os.environ["QSIM_KERNELS"] = old
-    return {"median_s": statistics.median(times), "min_s": min(times)}
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def cold_start(args: list[str], repeats: int) -> float:
@@ -65,27 +94,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=200)
     ap.add_argument("--cold-repeats", type=int, default=9)
     args = ap.parse_args(argv)
-    cyc = qsim.load_cycle(args.cycle)
-    rows = []
     pairs = [("compact_bev", "zoe"), ("bolt_ev_coastdown", "zoe"), ("midsize_conventional", "fusion")]
-    fs = {}
-    if peer_fastsim.available():
-        for name in {"zoe", "fusion"}:
-            fs[name] = peer_fastsim.time_runs(name, cyc.time_s, cyc.speed_mps, repeats=30)["median_s"]
-    from qsim import kernels
-
-    compiled = kernels.available()
-    for ours, peer in pairs:
-        q = time_qsim(ours, args.cycle, args.repeats, "numpy")["median_s"]
-        qc = time_qsim(ours, args.cycle, args.repeats, "numba")["median_s"] if compiled else None
-        p = fs.get(peer)
-        rows.append((ours, q, qc, peer, p))
-    print(f"One {args.cycle} run in-process (median of {args.repeats}; FASTSim {peer_fastsim.fastsim_version()}, "
-          f"median of 30). qsim with the array battery solver (the default) and the compiled one "
-          f"(QSIM_KERNELS=numba, needs qsim[fast]; the conventional car has no traction battery):")
+    med = interleaved(pairs, args.cycle, args.repeats)
+    print(f"One {args.cycle} run in-process: qsim with the array battery solver (the default) and the compiled "
+          f"one (QSIM_KERNELS=numba, needs qsim[fast]; the conventional car has no traction battery), "
+          f"{args.repeats} runs each, interleaved; FASTSim {peer_fastsim.fastsim_version()}, 15 runs before and "
+          f"15 after; medians:")
     print(f"{'qsim vehicle':24s} {'array ms':>9s} {'compiled ms':>12s}   {'FASTSim vehicle':16s} {'FASTSim ms':>10s} "
           f"{'ratio':>7s}")
-    for ours, q, qc, peer, p in rows:
+    for ours, peer in pairs:
+        q, qc, p = med[(ours, "numpy")], med.get((ours, "numba")), med.get(peer)
         best = min(q, qc) if qc else q
         ratio = f"{p / best:7.1f}x" if p else "      -"
         pm = f"{p * 1e3:10.2f}" if p else "         -"

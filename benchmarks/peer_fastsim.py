@@ -407,6 +407,7 @@ def time_runs(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, repeats: 
         "min_s": min(times),
         "max_s": max(times),
         "mean_s": statistics.fmean(times),
+        "times_s": times,
         "first_s": first,
         "repeats": repeats,
         "warmup": warmup,
