@@ -88,13 +88,15 @@ def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init) -> BatteryFlow
     raise OptionError(f"unknown battery model {type(model).__name__}")
 
 
-def candidates(veh: Vehicle, iv: Intervals):
+def candidates(veh: Vehicle, iv: Intervals, axis: bool = True):
     """Per-gear parameters on a leading candidate axis: (gear ratios, road params, gearbox params).
 
     The candidate axis is axis 0 of every flow; the operating points keep their own shape
     (``(T,)`` for one vehicle, ``(N, T)`` or ``(1, T)`` for N design variants) behind it.
+    ``axis=False`` (one gear only): the same parameters without that axis, so the flows come out
+    in the operating points' shape and no gear has to be picked.
     """
-    shape = (veh.gear_ratios.size,) + (1,) * np.ndim(iv.speed_mps)
+    shape = (veh.gear_ratios.size,) + (1,) * np.ndim(iv.speed_mps) if axis else ()
     ratio = veh.gear_ratios.reshape(shape)
     road = replace(veh.road, rotating_mass_kg=np.reshape(veh.road.rotating_mass_kg, shape))
     eff = veh.gearbox.efficiency
@@ -116,8 +118,9 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
     regeneration, final drive, gearbox (gear chosen per interval), traction motor, electric
     accessories and auxiliaries, and the bus demand they put on the battery (and genset)."""
     m = veh.motor
-    gear_ratio, road, gearbox = candidates(veh, iv)
-    rl, wh = _road_and_wheel(veh, road, iv)  # candidates (gears) on the leading axis
+    several = veh.gear_ratios.size > 1  # then the gears are candidates on a leading axis
+    gear_ratio, road, gearbox = candidates(veh, iv, axis=several)
+    rl, wh = _road_and_wheel(veh, road, iv)
     w_motor = wh.speed_radps * veh.final_drive_ratio * gear_ratio
     t_max, t_min = motor_stage.torque_limits(m, w_motor)
     # regeneration is limited by the machine, the brake settings and the battery's charge power
@@ -132,10 +135,13 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
     gb = gear_stage(gearbox, gear_ratio, fd.input_torque_nm, fd.input_speed_radps)
     mf = motor_stage.motor(m, gb.input_torque_nm, gb.input_speed_radps, limits=(t_max, t_min))
 
-    shape = _full_shape(veh, mf.elec_power_w, rl.total_force_n)
-    infeasible = mf.over_torque | mf.over_power | mf.over_speed | wh.over_adhesion
-    idx = gearbox_stage.choose(veh, iv, cost=mf.elec_power_w, infeasible=infeasible, shape=shape)
-    rl, wh, br, fd, gb, mf = take((rl, wh, br, fd, gb, mf), idx, shape)
+    if several:
+        shape = _full_shape(veh, mf.elec_power_w, rl.total_force_n)
+        infeasible = mf.over_torque | mf.over_power | mf.over_speed | wh.over_adhesion
+        idx = gearbox_stage.choose(veh, iv, cost=mf.elec_power_w, infeasible=infeasible, shape=shape)
+        rl, wh, br, fd, gb, mf = take((rl, wh, br, fd, gb, mf), idx, shape)
+    else:
+        idx = np.zeros(np.broadcast_shapes(np.shape(mf.elec_power_w), np.shape(rl.total_force_n)), dtype=np.intp)
 
     acc = acc_stage.electric(veh.accessories, iv.speed_mps)
     aux = aux_stage.evaluate(veh.auxiliaries, iv, wh.torque_nm < 0.0)  # HVAC, lighting, steering, other
