@@ -77,3 +77,30 @@ def test_a_sweep_gives_the_same_rows_with_either_solver(tmp_path, monkeypatch):
     one = qsim.simulate(veh, "udds").summary()
     row = b[(b["chassis.mass_kg"] == 1300.0) & (b["battery.cells_parallel"] == 2) & (b["cycle"] == "udds")]
     assert float(row["battery_j"].iloc[0]) == pytest.approx(one["battery_j"], rel=1e-9)
+
+
+def test_auto_hands_the_compiled_solver_to_pool_workers(tmp_path, monkeypatch):
+    # a sweep above the threshold (lowered here) takes the compiled solver in auto mode, and its
+    # process-pool workers use it too (they follow the sweep context, not their environment): their
+    # rows are bit for bit those of an in-process sweep forced to the compiled solver (same blocks),
+    # and not those of the array solver (which agree only to ~1e-12)
+    pytest.importorskip("numba")
+    spec = _spec("chassis.mass_kg=1300:1700:100", "motor.peak_power_w=60000,90000")
+    cols = ("battery_j", "loss_battery_internal_j", "soc_end")
+
+    def rows(name, **kw):
+        rep = S.run_sweep(spec, tmp_path / name, part_size=4, **kw)
+        t = pq.read_table(tmp_path / name).sort_by([("variant", "ascending")]).to_pandas()
+        return rep, np.array([t[c].to_numpy() for c in cols])
+
+    monkeypatch.setenv("QSIM_KERNELS", "numba")
+    _, compiled = rows("compiled", workers=1)
+    monkeypatch.setenv("QSIM_KERNELS", "numpy")
+    _, array = rows("array", workers=1)
+    monkeypatch.delenv("QSIM_KERNELS")
+    monkeypatch.setattr(kernels, "AUTO_MIN_INTERVALS", 1)
+    rep, pool = rows("pool", workers=2)
+    assert rep.battery_solver == "numba" and rep.executor.startswith("process pool")
+    assert np.array_equal(pool, compiled)
+    assert not np.array_equal(pool, array)
+    np.testing.assert_allclose(pool, array, rtol=1e-9)
