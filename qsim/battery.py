@@ -218,7 +218,7 @@ def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging, eff, 
     """(OCV, R, current, SOC at the end, infeasible) per interval, by the compiled solver when
     :func:`qsim.kernels.rint_solver` gives one, else by the array fixed point."""
     solver = kernels.rint_solver() if power_w.ndim else None
-    if solver is not None:  # compiled, step by step (qsim.rint_kernel): exact in one sweep of the trace
+    if solver is not None:  # compiled (qsim.rint_kernel): step by step, in one sweep of the trace
         return solver(power_w, dt_s, soc0, p._kernel_rows, p._kernel_tables, tol=tol)
     return _fixed_point(p, power_w, dt_s, soc0[..., None] if soc0.ndim else soc0, charging, eff, tol, max_iter)
 
@@ -228,14 +228,13 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
     move by less than ``tol`` of their largest value (see the module docstring). Pack scalings that
     are the same for every row are folded into the tables once."""
     q = p.capacity_c
-    ns = p.cells_series
-    kr = np.divide(ns, p.cells_parallel)
     soc_x, x_r = p.cell.soc, p._r_table[0]
-    if np.ndim(ns) == 0 and np.ndim(kr) == 0:
-        ocv_tab, r_tab = p._pack_tables
-        ns = kr = None
-    else:
+    per_row = np.ndim(p.cells_series) or np.ndim(p.cells_parallel)  # pack size varies by variant
+    if per_row:
         ocv_tab, r_tab = p.cell.ocv_v, p._r_table[1]
+        ns, kr = p.cells_series, np.divide(p.cells_series, p.cells_parallel)
+    else:
+        ocv_tab, r_tab = p._pack_tables
     shift = np.where(charging, 2.0, 0.0)  # the charge branch of the resistance table sits at SOC + 2
     c = eff * dt_s / q  # SOC change per ampere over each interval
     two_p = 2.0 * power_w
@@ -245,7 +244,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
     for _ in range(max_iter):
         ocv = np.interp(soc_mid, soc_x, ocv_tab)
         r = np.interp(soc_mid + shift, x_r, r_tab)
-        if ns is not None:
+        if per_row:
             ocv = ns * ocv
             r = kr * r
         disc = ocv * ocv - r * four_p

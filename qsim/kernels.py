@@ -20,6 +20,8 @@ so worker processes need no environment of their own.
 from __future__ import annotations
 
 import contextlib
+import contextvars
+import functools
 import os
 from collections.abc import Iterator
 
@@ -27,7 +29,9 @@ from .errors import OptionError
 
 MODES = ("auto", "numpy", "numba")
 AUTO_MIN_INTERVALS = 4_000_000  # ≈ 3 000 UDDS variants: where the compiled solver's start-up pays
-_active = [False]  # the compiled solver is in use for the current sweep (auto mode)
+# the compiled solver is in use for the sweep block being run (auto mode); a context variable, so
+# that the threads of a Dask worker running blocks side by side do not see each other's setting
+_active: contextvars.ContextVar[bool] = contextvars.ContextVar("qsim_kernels_active", default=False)
 
 
 def mode() -> str:
@@ -38,7 +42,9 @@ def mode() -> str:
     return m
 
 
+@functools.lru_cache(maxsize=1)
 def _compiled():
+    """(the compiled solver or None, why not) — tried once per process."""
     try:
         from . import rint_kernel
     except Exception as exc:  # numba missing, or it cannot compile or cache here (read-only install)
@@ -59,7 +65,7 @@ def available() -> bool:
 def rint_solver():
     """The compiled Rint SOC solver (:func:`qsim.rint_kernel.solve`), or ``None`` for the array passes."""
     m = mode()
-    if m == "numpy" or (m == "auto" and not _active[0]):
+    if m == "numpy" or (m == "auto" and not _active.get()):
         return None
     solve, why = _compiled()
     if solve is None and m == "numba":
@@ -82,9 +88,8 @@ def for_sweep(n_intervals: int) -> str:
 def using(choice: str) -> Iterator[None]:
     """Within the block, ``auto`` mode uses the solver ``choice`` (``"numba"`` or ``"numpy"``); an
     explicit ``QSIM_KERNELS`` still wins."""
-    old = _active[0]
-    _active[0] = choice == "numba"
+    token = _active.set(choice == "numba")
     try:
         yield
     finally:
-        _active[0] = old
+        _active.reset(token)
