@@ -70,8 +70,8 @@ def rint_solver():
     solve, why = _compiled()
     if solve is None and m == "numba":
         raise OptionError(f"QSIM_KERNELS=numba but the compiled solver cannot be loaded ({why})",
-                          fix="pip install 'qsim[fast]' (if numba is installed: set NUMBA_CACHE_DIR to a "
-                              "writable folder), or unset QSIM_KERNELS")
+                          fix="pip install 'qsim[fast]' or unset QSIM_KERNELS; with numba installed, set "
+                              "NUMBA_CACHE_DIR to a writable folder")
     return solve
 
 
