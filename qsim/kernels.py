@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import functools
+import importlib.util
 import os
 from collections.abc import Iterator
 
@@ -53,13 +54,10 @@ def _compiled():
 
 
 def available() -> bool:
-    """Whether the compiled solver can be used (numba importable; a sweep that then fails to load
-    the solver falls back to the array one)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether the compiled solver can be used: numba is installed (found, not imported — the
+    parent of a process-pool sweep need not pay its start-up; a sweep whose workers then fail to
+    load the solver falls back to the array one)."""
+    return importlib.util.find_spec("numba") is not None
 
 
 def rint_solver():
