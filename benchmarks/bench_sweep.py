@@ -15,7 +15,9 @@ wall-clock second per core (``N × 1369 s / wall``), medians of ``--repeats`` ru
 * ``zip``: the same sweep zipped (every variant's vehicle built from the TOML dict), N = 1 000;
 * ``pool``: all cores (``workers = os.cpu_count()``), N = 10 000, per core;
 * ``series_hev``: the series hybrid with the thermostat strategy (``control.strategy =
-  "thermostat"``), whose chain runs one variant at a time, N = 20;
+  "thermostat"``) on the same kind of grid, N = 1 … 10 000, both columns; from
+  ``qsim.kernels.AUTO_MIN_INTERVALS_SERIES`` variant-intervals (with numba) the strategy runs
+  compiled and the variants are stacked in array passes like the battery-electric ones;
 * FASTSim 3.1.0 (``benchmarks/peer_fastsim.sweep_throughput``, Renault Zoe, mass and motor power
   ±20 %, no history, qsim's UDDS trace), 1 and 2 processes — skipped without fastsim.
 
@@ -59,22 +61,31 @@ def grid_shape(n: int) -> tuple[int, int]:
     return n // a, a
 
 
-def spec_for(n: int, mode: str = "grid"):
+SERIES = "series_hev"
+MASS_KG = {VEHICLE: (1300.0, 1800.0), SERIES: (1150.0, 1450.0)}
+
+
+def spec_for(n: int, mode: str = "grid", vehicle: str = VEHICLE):
+    """The benchmark sweep of ``n`` variants: mass × motor size; for the series hybrid also
+    ``control.strategy = "thermostat"`` (its file's strategy is ECMS)."""
     from qsim.sweep import SweepSpec, parse_spec
 
+    lo, hi = MASS_KG[vehicle]
     if mode == "zip":
-        m = np.linspace(1300.0, 1800.0, n)
+        m = np.linspace(lo, hi, n)
         p = np.linspace(60e3, 120e3, n)[::-1]
     else:
         a, b = grid_shape(n)
-        m = np.linspace(1300.0, 1800.0, a)
+        m = np.linspace(lo, hi, a)
         p = np.linspace(60e3, 120e3, b)
     params = (parse_spec("chassis.mass_kg", [float(x) for x in m]),
               parse_spec("motor.peak_power_w", [float(x) for x in p]))
-    return SweepSpec(VEHICLE, (CYCLE,), params, mode=mode)
+    if vehicle == SERIES:
+        params += (parse_spec("control.strategy", ["thermostat"]),)
+    return SweepSpec(vehicle, (CYCLE,), params, mode=mode)
 
 
-def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1) -> dict:
+def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1, vehicle: str = VEHICLE) -> dict:
     from qsim.sweep import run_sweep
 
     walls, cpus = [], []
@@ -83,7 +94,7 @@ def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1) -> di
         d = Path(tempfile.mkdtemp(prefix="qsim-bench-"))
         try:
             t0, c0 = time.perf_counter(), time.process_time()
-            rep = run_sweep(spec_for(n, mode), d / "r.parquet", workers=workers)
+            rep = run_sweep(spec_for(n, mode, vehicle), d / "r.parquet", workers=workers)
             walls.append(time.perf_counter() - t0)
             cpus.append(time.process_time() - c0)
         finally:
@@ -91,22 +102,22 @@ def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1) -> di
     wall, cpu = statistics.median(walls), statistics.median(cpus)
     return {"n": n, "mode": mode, "workers": workers, "wall_s": wall, "cpu_s": cpu, "plan": rep.mode,
             "executor": rep.executor, "vehicle_s_per_s": n * 1369.0 / wall, "per_core": n * 1369.0 / wall / workers,
-            "per_cpu_s": n * 1369.0 / cpu if workers == 1 else None}
+            "per_cpu_s": n * 1369.0 / cpu if workers == 1 else None, "solver": rep.battery_solver}
 
 
-def time_chain(n: int, repeats: int) -> dict:
+def time_chain(n: int, repeats: int, vehicle: str = VEHICLE) -> dict:
     from qsim.cycle import discretise
     from qsim.sweep import prepare
     from qsim.variants import evaluate_group
 
-    _, cycles, _, codes, plan = prepare(spec_for(n))
+    _, cycles, _, codes, plan = prepare(spec_for(n, vehicle=vehicle))
     groups, _ = plan.build(codes)
     cyc = cycles[0]
     iv = discretise(cyc)
     walls, cpus = [], []
     from qsim import kernels
 
-    solver = kernels.for_sweep(n * iv.n)
+    solver = kernels.for_sweep(n * iv.n, series=vehicle == SERIES)
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
         with kernels.using(solver):
@@ -117,21 +128,6 @@ def time_chain(n: int, repeats: int) -> dict:
     wall, cpu = statistics.median(walls), statistics.median(cpus)
     return {"n": n, "wall_s": wall, "vehicle_s_per_s": n * cyc.duration_s / wall,
             "per_cpu_s": n * cyc.duration_s / cpu, "groups": len(groups), "solver": solver}
-
-
-def time_series_hev(n: int = 20) -> dict:
-    from qsim.sweep import SweepSpec, parse_spec, run_sweep
-
-    spec = SweepSpec("series_hev", (CYCLE,), (parse_spec("chassis.mass_kg", list(np.linspace(1150.0, 1350.0, n))),
-                                              parse_spec("control.strategy", ["thermostat"])))
-    d = Path(tempfile.mkdtemp(prefix="qsim-bench-"))
-    try:
-        t0 = time.perf_counter()
-        rep = run_sweep(spec, d / "r.parquet", workers=1)
-        wall = time.perf_counter() - t0
-    finally:
-        shutil.rmtree(d, ignore_errors=True)
-    return {"n": n, "wall_s": wall, "vehicle_s_per_s": n * 1369.0 / wall, "failed": rep.n_failed}
 
 
 def child_100k(out: str) -> None:
@@ -221,10 +217,16 @@ def main(argv=None) -> int:
         report["pool_10000"] = p
         print(f"process pool, {cores} workers, N = 10000: {p['vehicle_s_per_s'] / 1e6:.3f} M vehicle-s/s total, "
               f"{p['per_core'] / 1e6:.3f} M per core")
-    sh = time_series_hev()
-    report["series_hev_20"] = sh
-    print(f"series_hev, thermostat (one variant at a time), N = 20: {sh['vehicle_s_per_s'] / 1e6:.4f} M "
-          f"vehicle-s/s per core")
+    print(f"\n{SERIES}, thermostat strategy, the same mass × motor size grid (compiled above "
+          f"{kernels.AUTO_MIN_INTERVALS_SERIES:,} variant-intervals)")
+    print(f"{'N':>7} {'sweep wall s':>12} {'sweep M/s':>16} {'chain M/s':>16} {'plan':>6} {'solver':>8}")
+    report["series_hev"] = {}
+    for n in [n for n in sizes if n <= 10_000]:
+        s = time_sweep(n, a.repeats, vehicle=SERIES)
+        c = time_chain(n, a.repeats, vehicle=SERIES)
+        report["series_hev"][n] = {"sweep": s, "chain": c}
+        print(f"{n:>7} {s['wall_s']:12.3f} {s['per_core'] / 1e6:7.3f} ({s['per_cpu_s'] / 1e6:6.3f}) "
+              f"{c['vehicle_s_per_s'] / 1e6:7.3f} ({c['per_cpu_s'] / 1e6:6.3f}) {s['plan']:>6} {c['solver']:>8}")
     if not a.quick:
         m = memory_100k()
         report["memory_100k"] = m

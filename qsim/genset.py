@@ -315,7 +315,8 @@ def _monotone_rows(fuel: F64) -> NDArray[np.intp]:
 def starts_of(on: NDArray[np.bool_]) -> NDArray[np.bool_]:
     """Intervals in which the engine starts (on after off; the cycle begins with the engine off)."""
     on = np.asarray(on, dtype=bool)
-    prev = np.concatenate(([False], on[:-1]))
+    prev = np.zeros_like(on)
+    prev[..., 1:] = on[..., :-1]
     return on & ~prev
 
 
@@ -329,7 +330,7 @@ def genset_flow(g: GensetParams, power_w: F64, on: NDArray[np.bool_], dt_s: F64)
     speed = np.where(on, np.interp(p, x, line.engine_speed_radps), 0.0)
     rate = np.where(on, np.interp(p, x, line.fuel_rate_gps), 0.0)
     starts = starts_of(on)
-    if g.start_fuel_g > 0.0:
+    if np.any(np.asarray(g.start_fuel_g) > 0.0):  # a scalar, or one per design variant
         rate = rate + np.where(starts, g.start_fuel_g / dt_s, 0.0)
     fuel_power = rate * 1e-3 * g.engine.lhv_jpkg
     torque = np.where(speed > 0.0, shaft / np.where(speed > 0.0, speed, 1.0), 0.0)

@@ -8,7 +8,8 @@ compiled one has a start-up cost, though: importing numba and loading the machin
 
 ``QSIM_KERNELS`` (environment)
     ``auto`` (default): the array solver, except in a sweep (``qsim sweep``, :func:`qsim.sweep.run_sweep`)
-    of at least :data:`AUTO_MIN_INTERVALS` variant-intervals when numba is installed;
+    of at least :data:`AUTO_MIN_INTERVALS` variant-intervals (a series hybrid's:
+    :data:`AUTO_MIN_INTERVALS_SERIES`) when numba is installed;
     ``numba``: always the compiled solver (an error if numba is missing) — for your own loops of
     in-process runs, and what ``benchmarks/`` measures as "compiled";
     ``numpy``: always the array solver.
@@ -30,6 +31,9 @@ from .errors import OptionError
 
 MODES = ("auto", "numpy", "numba")
 AUTO_MIN_INTERVALS = 4_000_000  # ≈ 3 000 UDDS variants: where the compiled solver's start-up pays
+# a series hybrid's rule strategy gains some 2.5 µs per interval compiled (event loop with six SOC
+# look-aheads → one pass), so there it pays from ≈ 400 UDDS variants
+AUTO_MIN_INTERVALS_SERIES = 500_000
 # the compiled solver is in use for the sweep block being run (auto mode); a context variable, so
 # that the threads of a Dask worker running blocks side by side do not see each other's setting
 _active: contextvars.ContextVar[bool] = contextvars.ContextVar("qsim_kernels_active", default=False)
@@ -45,12 +49,12 @@ def mode() -> str:
 
 @functools.lru_cache(maxsize=1)
 def _compiled():
-    """(the compiled solver or None, why not) — tried once per process."""
+    """(the compiled module :mod:`qsim.rint_kernel` or None, why not) — tried once per process."""
     try:
         from . import rint_kernel
     except Exception as exc:  # numba missing, or it cannot compile or cache here (read-only install)
         return None, f"{type(exc).__name__}: {exc}"
-    return rint_kernel.solve, ""
+    return rint_kernel, ""
 
 
 def available() -> bool:
@@ -60,25 +64,41 @@ def available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def rint_solver():
-    """The compiled Rint SOC solver (:func:`qsim.rint_kernel.solve`), or ``None`` for the array passes."""
+def _module():
+    """:mod:`qsim.rint_kernel` when the compiled solver is to be used now, else ``None``."""
     m = mode()
     if m == "numpy" or (m == "auto" and not _active.get()):
         return None
-    solve, why = _compiled()
-    if solve is None and m == "numba":
+    mod, why = _compiled()
+    if mod is None and m == "numba":
         raise OptionError(f"QSIM_KERNELS=numba but the compiled solver cannot be loaded ({why})",
                           fix="pip install 'qsim[fast]' or unset QSIM_KERNELS; with numba installed, set "
                               "NUMBA_CACHE_DIR to a writable folder")
-    return solve
+    return mod
 
 
-def for_sweep(n_intervals: int) -> str:
+def rint_solver():
+    """The compiled Rint SOC solver (:func:`qsim.rint_kernel.solve`), or ``None`` for the array passes."""
+    mod = _module()
+    return None if mod is None else mod.solve
+
+
+def rule_solver():
+    """The compiled rule strategies of a series hybrid with the pack's SOC in the same pass
+    (:func:`qsim.rint_kernel.hysteresis`), or ``None`` for the event loop of
+    :mod:`qsim.strategy_rules`. Chosen with the battery solver: the same switch."""
+    mod = _module()
+    return None if mod is None else mod.hysteresis
+
+
+def for_sweep(n_intervals: int, series: bool = False) -> str:
     """The solver a sweep of ``n_intervals`` variant-intervals (variants × cycle intervals) uses:
-    ``"numba"`` or ``"numpy"`` (see the module docstring)."""
+    ``"numba"`` or ``"numpy"`` (see the module docstring); ``series``: of a series hybrid (whose
+    threshold is :data:`AUTO_MIN_INTERVALS_SERIES`)."""
     m = mode()
     if m == "auto":
-        return "numba" if n_intervals >= AUTO_MIN_INTERVALS and available() else "numpy"
+        least = AUTO_MIN_INTERVALS_SERIES if series else AUTO_MIN_INTERVALS
+        return "numba" if n_intervals >= least and available() else "numpy"
     return m
 
 

@@ -49,7 +49,8 @@ def _interp(x, xp, fp, slope, j):
 
 
 @numba.njit(cache=True, nogil=True)
-def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, infeasible_out):
+def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, infeasible_out,
+             ctl, par, gen_out, on_out, events_out):
     """Solve the rows of ``power`` (M, T) in place into ``out`` (4, M, T: OCV, R, current, SOC at
     the end) and ``infeasible_out`` (M, T) (see the module text).
 
@@ -63,6 +64,14 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
     would give (``P/V``); since it contracts geometrically, the error left after an evaluation is
     estimated as ``d²/d_prev`` (the last two changes), and the row stops when that is below
     ``tol`` of its current — two or three evaluations on a car pack.
+
+    ``ctl`` 0: ``power`` is the pack's terminal power (``par``, ``gen_out``, ``on_out``,
+    ``events_out`` unused). ``ctl`` 1 (thermostat) or 2 (power follower): ``power`` is a series
+    hybrid's bus demand and the genset's share is decided in the same pass from the SOC at the
+    start of each interval (:func:`hysteresis`, which gives ``par`` (M or 1, 11));
+    the pack then carries the rest, and the genset output, engine state and number of charge-flag
+    events go to ``gen_out`` (M, T), ``on_out`` (M, T) and ``events_out`` (M,). One loop for
+    both, as the interval's solution is the same: an inlined helper doubled the time per interval.
     """
     m, t = power.shape
     for i in range(m):
@@ -75,8 +84,38 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
         kv = rows[j, 2]
         kr = rows[j, 3]
         v_prev = 0.0
+        # controller state: charge flag, engine state, start time of that state, time, events
+        q = i if par.shape[0] > 1 else 0
+        flag = False
+        if ctl:
+            flag = s_rep < par[q, 1] if par[q, 10] < 0.0 else par[q, 10] > 0.0
+        state = False
+        since = -np.inf
+        now = 0.0
+        events = 0
         for k in range(t):
-            p = power[i, k]
+            if ctl:
+                b = power[i, k]
+                hi = min(max(b + par[q, 4], 0.0), par[q, 6])  # battery charge limit, genset maximum
+                lo = min(max(par[q, 5], b - par[q, 3]), hi)  # genset minimum, battery discharge limit
+                want = flag or b > par[q, 3]
+                if ctl == 1:
+                    pg = min(max(par[q, 0], lo), hi)
+                else:
+                    request = b + (par[q, 0] if flag else 0.0)
+                    pg = min(max(request, lo), hi)
+                    want = want or request >= par[q, 9]
+                if want != state and now >= since + (par[q, 7] if state else par[q, 8]) - 1e-9:
+                    state = want
+                    since = now
+                if not state:
+                    pg = 0.0
+                gen_out[i, k] = pg
+                on_out[i, k] = state
+                now += dt[d_row, k]
+                p = b - pg
+            else:
+                p = power[i, k]
             charging = p < 0.0
             c = rows[j, 1 if charging else 0] * dt[d_row, k]
             shift = 2.0 if charging else 0.0
@@ -109,15 +148,19 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
             out[2, i, k] = cur
             out[3, i, k] = s_rep
             infeasible_out[i, k] = infeasible
+            if ctl and (s_rep > par[q, 2] if flag else s_rep < par[q, 1]):
+                flag = not flag
+                events += 1
+        if ctl:
+            events_out[i] = events
 
 
 def tables(soc, ocv_v, r_x, r_ohm) -> tuple[np.ndarray, ...]:
     """The OCV and resistance tables as the kernel takes them: contiguous, with per-segment slopes
-    (a repeated table point gives slope 0; np.interp never uses that empty segment)."""
+    (a repeated table point gives slope 0; np.interp never uses that empty segment), writable."""
     out = []
     for x, y in ((soc, ocv_v), (r_x, r_ohm)):
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        y = np.ascontiguousarray(y, dtype=np.float64)
+        x, y = _writable(x), _writable(y)  # a map's read-only arrays would compile a second version
         with np.errstate(divide="ignore", invalid="ignore"):
             slope = np.diff(y) / np.diff(x)
         out += [x, y, np.where(np.isfinite(slope), slope, 0.0)]
@@ -162,9 +205,65 @@ def solve(power_w, dt_s, soc_start, rows, table, tol=1e-10):
         raise ValueError(f"{soc0.size} initial SOCs for {m} power rows")
     out = np.empty((4, m, t))
     infeasible = np.empty((m, t), dtype=np.bool_)
-    soc_path(p, dt, soc0, rows, tol, *table, out, infeasible)
+    soc_path(p, dt, soc0, rows, tol, *table, out, infeasible, 0, _NO_PAR, _NO_GEN, _NO_ON, _NO_EVENTS)
     ocv, r, cur, soc = (o.reshape(shape) for o in out)
     return ocv, r, cur, soc, infeasible.reshape(shape)
+
+
+RULES = {"thermostat": 1, "power_follower": 2}
+
+
+def hysteresis(bus_w, dt_s, soc_start, rows, table, rule, *, level_w, soc_low, soc_high, discharge_max_w,
+               charge_max_w, genset_min_w, genset_max_w, min_on_s, min_off_s, on_power_w=0.0,
+               initial_flag=None, tol=1e-10):
+    """A rule strategy of a series hybrid (``rule`` ``"thermostat"`` or ``"power_follower"``) over
+    the bus demand ``bus_w`` (T,) or (M, T), decided step by step with the pack's SOC (the
+    controller of :func:`soc_path`; :mod:`qsim.strategy_rules` for the rules).
+
+    ``level_w`` is the thermostat's set power or the follower's charge power (added while the flag
+    is up); the limits are the battery's terminal power limits and the genset's electric power
+    range; ``initial_flag`` ``None`` starts the flag as ``SOC < soc_low``. Each value is a scalar
+    or one per row (``(M,)`` or ``(M, 1)``, as stacked design variants are).
+
+    Returns ``(genset_power_w, engine_on, flag_events, soc_end)``: the first two shaped like the
+    rows of ``bus_w``, the events per row, and the SOC path the decisions saw — the pack's own for
+    the battery power ``bus_w − genset_power_w``.
+    """
+    flag = -1.0 if initial_flag is None else float(bool(initial_flag))
+    cols = [np.asarray(v, dtype=np.float64).reshape(-1) for v in
+            (level_w, soc_low, soc_high, discharge_max_w, charge_max_w, genset_min_w, genset_max_w,
+             min_on_s, min_off_s, on_power_w, flag)]
+    k = max(c.size for c in cols)
+    par = np.ascontiguousarray(np.stack([np.broadcast_to(c, (k,)) for c in cols], axis=-1))
+    bus = _writable(bus_w)
+    shape = bus.shape
+    t = shape[-1]
+    bus = bus.reshape(-1, t)
+    m = max(bus.shape[0], rows.shape[0], par.shape[0], np.size(soc_start))
+    if bus.shape[0] != m:
+        bus = np.ascontiguousarray(np.broadcast_to(bus, (m, t)))
+    for what, k in (("pack rows", rows.shape[0]), ("controller rows", par.shape[0]),
+                    ("initial SOCs", np.size(soc_start))):
+        if k not in (1, m):
+            raise ValueError(f"{k} {what} for {m} bus rows")
+    dt = np.asarray(dt_s, dtype=np.float64)
+    dt = _writable(np.broadcast_to(dt, (m, t)) if dt.ndim > 1 and dt.shape[0] != 1 else dt.reshape(1, t))
+    soc0 = _writable(soc_start).reshape(-1)
+    out = np.empty((4, m, t))
+    infeasible = np.empty((m, t), dtype=np.bool_)
+    gen = np.empty((m, t))
+    on = np.empty((m, t), dtype=np.bool_)
+    events = np.zeros(m, dtype=np.int64)
+    soc_path(bus, dt, soc0, rows, tol, *table, out, infeasible, RULES[rule], par, gen, on, events)
+    lead = shape[:-1] if m == int(np.prod(shape[:-1])) else (m,)
+    return gen.reshape(lead + (t,)), on.reshape(lead + (t,)), events.reshape(lead), out[3].reshape(lead + (t,))
+
+
+# placeholders for the controller's arguments when there is none (ctl = 0)
+_NO_PAR = np.zeros((1, 11))
+_NO_GEN = np.zeros((1, 1))
+_NO_ON = np.zeros((1, 1), dtype=np.bool_)
+_NO_EVENTS = np.zeros(1, dtype=np.int64)
 
 
 def _warm() -> None:
@@ -172,7 +271,11 @@ def _warm() -> None:
     this module before it forks its workers, so they start with the machine code in memory."""
     one = np.ones((1, 1))
     tab = tables(np.array([0.0, 1.0]), np.array([3.0, 4.0]), np.array([0.0, 1.0, 2.0, 3.0]), np.full(4, 0.01))
-    solve(one, np.ones(1), 0.5, row_params(3600.0, 1.0, 1.0, 1.0), tab)
+    rows = row_params(3600.0, 1.0, 1.0, 1.0)
+    solve(one, np.ones(1), 0.5, rows, tab)
+    hysteresis(one, np.ones(1), 0.5, rows, tab, "thermostat", level_w=1.0, soc_low=0.4, soc_high=0.6,
+               discharge_max_w=1e3, charge_max_w=1e3, genset_min_w=0.0, genset_max_w=2.0, min_on_s=0.0,
+               min_off_s=0.0)
 
 
 _warm()

@@ -19,8 +19,8 @@ balance closes to round-off (tests/test_series.py).
 Every hybrid result carries the strategy's name and figures, the engine starts and the
 charge-sustaining-corrected fuel (:mod:`qsim.cs_correction`) in ``Flows.extra["summary"]``;
 :func:`vs_optimum` adds the gap to the dynamic-programming optimum on the same vehicle, cycle and
-initial SOC. Design variants (leading parameter axes) are not supported by the strategies: a series
-hybrid is evaluated one vehicle at a time.
+initial SOC. Design variants (leading parameter axes) are taken by the rule strategies when they run
+compiled (:func:`stacks`); otherwise a series hybrid is evaluated one vehicle at a time.
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ from .cycle import Intervals
 from .errors import OptionError
 from .feasibility import limits_bev
 from .genset import genset_flow
-from .strategies import Problem, check_name
+from . import kernels
+from .strategies import RULE_BASED, Problem, check_name
 from .strategies import run as run_strategy
 from .vehicle import Vehicle
 
@@ -55,11 +56,22 @@ def with_strategy(veh: Vehicle, name: str) -> Vehicle:
     return replace(veh, control=veh.control.model_copy(update={"strategy": name}))
 
 
+def stacks(veh: Vehicle) -> bool:
+    """Whether the chain takes design variants of ``veh`` on a leading axis: with a rule strategy
+    (no initial-SOC iteration) on the Rint pack while the compiled solver is in use, whose
+    strategies decide every variant in one pass (:func:`qsim.strategy_rules.compiled`). Otherwise
+    a series hybrid is evaluated one vehicle at a time."""
+    ctl = veh.control
+    return (ctl is not None and ctl.strategy in RULE_BASED and not ctl.soc_iteration and veh.battery_model is None
+            and kernels.rule_solver() is not None)
+
+
 def bus_demand(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
     """The wheel side of the series chain (as for a battery-electric car) and its bus demand."""
-    if np.ndim(iv.speed_mps) != 1:
+    if np.ndim(iv.speed_mps) != 1 and not stacks(veh):
         raise OptionError("the series-hybrid chain evaluates one trace at a time: design variants (leading "
-                          "parameter axes) and --trace-miss follow are not supported for it",
+                          "parameter axes) need a rule strategy and the compiled solver (qsim.kernels), and "
+                          "--trace-miss follow is not supported for it",
                           fix="loop over the variants; use --trace-miss flag")
     side = electric_drive(veh, iv)
     side["bus_power_w"] = np.asarray(side["bus_power_w"], dtype=float)
@@ -75,13 +87,23 @@ def problem(veh: Vehicle, iv: Intervals, bus_w: F64, soc_init: float) -> Problem
             return battery_flow(veh, p, dt, s0).soc
     target = ctl.soc_target if ctl.soc_target is not None else veh.soc_init
     return Problem(bus_power_w=bus_w, dt_s=np.asarray(iv.dt_s, dtype=float), genset=veh.genset, battery=b,
-                   soc_init=float(soc_init), soc_target=float(target), control=ctl,
+                   soc_init=_soc(soc_init), soc_target=_soc(target), control=ctl,
                    discharge_max_w=b.max_discharge_power_w, charge_max_w=b.max_charge_power_w, plant=plant)
 
 
+def _soc(x) -> float | F64:
+    """An SOC as a float, or per design variant as an ``(N,)`` array."""
+    a = np.asarray(x, dtype=float)
+    return float(a) if a.size == 1 else a.reshape(-1)
+
+
 def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) -> Flows:
-    """Run the series-hybrid chain with the vehicle's ``[control] strategy`` (module docstring)."""
-    soc0 = float(veh.soc_init if soc_init is None else np.asarray(soc_init))
+    """Run the series-hybrid chain with the vehicle's ``[control] strategy`` (module docstring).
+
+    Design variants stacked on a leading axis (see :func:`stacks`) give flows of shape (N, T);
+    their per-variant totals are then :func:`qsim.variants.summaries`' (the hybrid summary fields
+    of a single run are not computed)."""
+    soc0 = _soc(veh.soc_init if soc_init is None else soc_init)
     side = bus_demand(veh, iv)
     bus = side["bus_power_w"]
     prob = problem(veh, iv, bus, soc0)
@@ -102,9 +124,8 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     if hasattr(bat, "polarisation_power_w"):
         power["battery_polarisation"] = bat.polarisation_power_w
     power.update(aux_stage.audit_lines(aux))
-    summary = hybrid_summary(veh, iv, prob, name, dec, gs, bat)
     extra: dict[str, Any] = {
-        "summary": summary, "decision": dec, "genset": gs, "genset_line": veh.genset.line,
+        "decision": dec, "genset": gs, "genset_line": veh.genset.line,
         # the engine's operating line for plots and the Parquet metadata (qsim.plots, qsim.output)
         "operating_line": {"speed_radps": veh.genset.line.engine_speed_radps,
                            "torque_nm": veh.genset.line.engine_torque_nm},
@@ -113,6 +134,8 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     }
     if aux is not None:
         extra["auxiliaries"] = aux
+    if np.ndim(bus) == 1:
+        extra["summary"] = hybrid_summary(veh, iv, prob, name, dec, gs, bat)
     return Flows(intervals=iv, road=rl, wheel=wh, brakes=side["brakes"], final_drive=side["final_drive"],
                  gearbox=side["gearbox"], gear=side["gear"], accessories=acc, limits=limits, power_w=power,
                  motor=mf, battery=bat, engine=gs.engine, extra=extra, generator=gs.generator)

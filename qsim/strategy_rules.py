@@ -21,6 +21,12 @@ than over time steps: from the current interval it evaluates the rest of the cyc
 (:func:`qsim.strategies.soc_path`), finds the first threshold crossing with an array search, keeps
 the intervals up to it and flips the flag there. So the SOC the flag reacts to is exactly the SOC the
 chain reports afterwards.
+
+When the compiled solver is in use (:mod:`qsim.kernels`: ``QSIM_KERNELS=numba``, or a large sweep
+with numba installed) both rules run step by step instead, in the same compiled pass as the pack's
+SOC (:func:`qsim.rint_kernel.hysteresis`): the same decisions (one interval's SOC is solved to the
+same tolerance either way), some 20× faster, and for design variants stacked on a leading axis
+too — which is how a sweep evaluates series hybrids in array passes.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from typing import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .strategies import Decision, Problem, enforce_min_times, power_bounds, soc_path
 
 F64 = NDArray[np.float64]
@@ -52,7 +59,7 @@ def thermostat(prob: Problem) -> Decision:
         p = np.minimum(np.maximum(p_set, lo), hi)
         return p, forced | flag
 
-    p, on, events = _hysteresis_run(prob, c.soc_low, c.soc_high, plan)
+    p, on, events = _hysteresis(prob, "thermostat", c.soc_low, c.soc_high, p_set, plan)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
                     info={"genset_set_power_w": p_set, "flag_events": events})
 
@@ -83,9 +90,33 @@ def power_follower(prob: Problem) -> Decision:
         want = (request >= p_on) | flag | (b > prob.discharge_max_w)
         return p, want
 
-    p, on, events = _hysteresis_run(prob, c.soc_low, c.soc_high, plan)
+    p, on, events = _hysteresis(prob, "power_follower", c.soc_low, c.soc_high, p_chg, plan, p_on)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
                     info={"on_power_w": p_on, "charge_power_w": p_chg, "flag_events": events})
+
+
+def compiled(prob: Problem) -> bool:
+    """Whether the rule strategies run compiled for ``prob`` (:func:`qsim.kernels.rule_solver`
+    gives a solver and the strategies' pack is the chain's Rint model): then the bus demand may
+    also carry design variants on a leading axis."""
+    return prob.plant is None and kernels.rule_solver() is not None
+
+
+def _hysteresis(prob: Problem, rule: str, soc_low: float, soc_high: float, level_w: float, plan: Planner,
+                on_power_w: float = 0.0):
+    """(genset power, engine on, flag events): compiled in one pass with the pack's SOC when
+    :func:`compiled`, else by the event loop :func:`_hysteresis_run`. Both implement the same rule
+    (``plan`` and ``level_w``/``on_power_w`` describe it twice: as array code and as the
+    kernel's parameters); ``tests/test_series.py`` checks that they decide alike."""
+    if not compiled(prob):
+        return _hysteresis_run(prob, soc_low, soc_high, plan)
+    g, b = prob.genset, prob.battery
+    p, on, events, _ = kernels.rule_solver()(
+        prob.bus_power_w, prob.dt_s, prob.soc_init, b._kernel_rows, b._kernel_tables, rule, level_w=level_w,
+        soc_low=soc_low, soc_high=soc_high, discharge_max_w=prob.discharge_max_w, charge_max_w=prob.charge_max_w,
+        genset_min_w=g.min_power_w, genset_max_w=g.max_power_w, min_on_s=g.min_on_time_s,
+        min_off_s=g.min_off_time_s, on_power_w=on_power_w, initial_flag=prob.initial_flag)
+    return p, on, (int(events) if np.ndim(events) == 0 else events)
 
 
 def _hysteresis_run(prob: Problem, soc_low: float, soc_high: float, plan: Planner):

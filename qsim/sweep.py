@@ -644,7 +644,8 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
                 "units_json": json.dumps(manifest["units"])}
         total = sum(hi - lo for lo, hi in todo)
         done = failed = 0
-        solver = kernels.for_sweep(total * sum(c.time_s.size - 1 for c in cycles))
+        solver = kernels.for_sweep(total * sum(c.time_s.size - 1 for c in cycles),
+                                   series=base.powertrain == "series_hev")
         if progress:
             progress(0, total)
         if todo:

@@ -65,8 +65,8 @@ UNSTACKABLE_PREFIXES = ("power_net.battery.",)
 #: Leaves found at run time to break the array pass (added by :func:`evaluate_group`).
 _learned_unstackable: set[str] = set()
 
-#: Powertrains whose chain takes design variants on leading axes; the others (the series hybrid's
-#: strategies decide sequentially per trace) are evaluated one variant at a time.
+#: Powertrains whose chain takes design variants on leading axes; the series hybrid's does when its
+#: strategy runs compiled (:func:`qsim.series.stacks`), else its variants are evaluated one at a time.
 VECTORISED_POWERTRAINS = frozenset({"bev", "conventional"})
 
 #: Elements (variants × intervals × gear candidates) per array pass: 256 kB per flow array, so
@@ -400,7 +400,7 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None,
     iv = discretise(cycle) if iv is None else iv
     n = len(group.index)
     chunk = chunk or chunk_size(group.template, iv.n)
-    if group.template.powertrain not in VECTORISED_POWERTRAINS:
+    if group.template.powertrain not in VECTORISED_POWERTRAINS and not _stacks(group.template):
         chunk = 1
     cols = {c: [] for c in summary_columns()}
     errors: dict[int, str] = {}
@@ -448,6 +448,14 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None,
         for c in out:
             out[c][lo:lo + m] = piece[c]
     return out, errors
+
+
+def _stacks(veh: Vehicle) -> bool:
+    if veh.powertrain != "series_hev":
+        return False
+    from .series import stacks
+
+    return stacks(veh)
 
 
 def _empty_column(name: str, n: int) -> np.ndarray:

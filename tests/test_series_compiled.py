@@ -1,0 +1,144 @@
+"""The compiled rule strategies of the series hybrid (qsim.rint_kernel.hysteresis) and the series
+chain over stacked design variants that they make possible.
+
+Checked against things that can fail: the event loop of qsim.strategy_rules (an independent, array
+implementation of the same rules), a hand-computed switching time on a pack with flat OCV and
+resistance, and the one-variant-at-a-time chain for a stacked sweep group.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import qsim
+from qsim import kernels
+from qsim.battery import CellTable, RintParams
+from qsim.cycle import discretise
+from qsim.series import bus_demand, problem, stacks, with_strategy
+from qsim.strategies import run
+from qsim.sweep import SweepSpec, parse_spec, prepare
+from qsim.variants import evaluate_group
+
+pytest.importorskip("numba")
+
+
+@pytest.fixture(scope="module")
+def veh():
+    return qsim.load_vehicle("series_hev")
+
+
+def constrained(veh):
+    """Minimum on/off times, a genset minimum power and battery power limits that force the engine on."""
+    return replace(veh, genset=replace(veh.genset, min_on_time_s=30.0, min_off_time_s=20.0, min_power_w=5000.0),
+                   battery=replace(veh.battery, max_discharge_power_w=20000.0, max_charge_power_w=15000.0))
+
+
+def decide(veh, cycle, strategy, soc0, solver):
+    iv = discretise(qsim.load_cycle(cycle))
+    v = with_strategy(veh, strategy)
+    prob = problem(v, iv, bus_demand(v, iv)["bus_power_w"], soc0)
+    with kernels.using(solver):
+        return run(prob, strategy)
+
+
+@pytest.mark.parametrize("cycle", ["udds", "us06+hwfet", "wltc_class3b", "nycc"])
+@pytest.mark.parametrize("strategy", ["thermostat", "power_follower"])
+@pytest.mark.parametrize("soc0", [0.3, 0.55, 0.72])
+@pytest.mark.parametrize("limits", [False, True])
+def test_compiled_rules_decide_as_the_event_loop(veh, cycle, strategy, soc0, limits):
+    v = constrained(veh) if limits else veh
+    a = decide(v, cycle, strategy, soc0, "numpy")
+    b = decide(v, cycle, strategy, soc0, "numba")
+    assert a.info["flag_events"] == b.info["flag_events"]
+    np.testing.assert_array_equal(a.engine_on, b.engine_on)
+    np.testing.assert_allclose(b.genset_power_w, a.genset_power_w, rtol=1e-12, atol=1e-9)
+    if limits:  # the constraints are active somewhere, or the case would test nothing more
+        assert np.any(b.engine_on & (b.genset_power_w >= 5000.0 - 1e-9))
+
+
+@pytest.mark.parametrize("solver", ["numpy", "numba"])
+def test_thermostat_switches_when_hand_computed(veh, solver):
+    """Flat OCV 350 V and R 0.1 Ω, 1 s steps, 10 kW bus demand: the current is the root of
+    R·I² − V·I + P = 0, the SOC falls by I·dt/Q per step; starting 0.001 above soc_low the flag
+    rises after ceil(0.001/ΔSOC) intervals and the engine runs from the next one at its set power."""
+    cap_c = 40.0 * 3600.0
+    flat = CellTable(soc=np.array([0.0, 1.0]), ocv_v=np.full(2, 350.0), r_discharge_ohm=np.full(2, 0.1),
+                     r_charge_ohm=np.full(2, 0.1), capacity_ah=40.0, coulombic_efficiency=1.0)
+    bat = RintParams(cell=flat, cells_series=1.0, cells_parallel=1.0)
+    p_set, bus = 30e3, 10e3
+    t = 400
+    prob = replace(problem(with_strategy(veh, "thermostat"), discretise(qsim.load_cycle("udds")),
+                           np.zeros(1369), 0.501),
+                   bus_power_w=np.full(t, bus), dt_s=np.ones(t), battery=bat,
+                   control=veh.control.model_copy(update={"thermostat": veh.control.thermostat.model_copy(
+                       update={"power_w": p_set, "soc_low": 0.5, "soc_high": 0.5005})}),
+                   discharge_max_w=1e6, charge_max_w=1e6)
+    i_dis = (350.0 - math.sqrt(350.0**2 - 4 * 0.1 * bus)) / (2 * 0.1)
+    n_off = math.ceil(0.001 / (i_dis / cap_c))
+    with kernels.using(solver):
+        d = run(prob, "thermostat")
+    on = np.flatnonzero(d.engine_on)
+    assert on[0] == n_off  # the flag rose at the end of interval n_off - 1
+    assert d.genset_power_w[on[0]] == pytest.approx(p_set)
+    # then the pack charges at P = bus - p_set until the SOC passes soc_high
+    i_chg = (350.0 - math.sqrt(350.0**2 - 4 * 0.1 * (bus - p_set))) / (2 * 0.1)
+    soc_on = 0.501 - n_off * i_dis / cap_c
+    n_on = math.ceil((0.5005 - soc_on) / (-i_chg / cap_c))
+    off_again = on[0] + np.flatnonzero(~d.engine_on[on[0]:])[0]
+    assert off_again - on[0] == n_on
+
+
+def test_stacking_needs_a_compiled_rule_strategy(veh):
+    th = with_strategy(veh, "thermostat")
+    with kernels.using("numba"):
+        assert stacks(th) and stacks(with_strategy(veh, "power_follower"))
+        assert not stacks(with_strategy(veh, "ecms")) and not stacks(with_strategy(veh, "dp"))
+        assert not stacks(replace(th, control=th.control.model_copy(update={"soc_iteration": True})))
+    with kernels.using("numpy"):
+        assert not stacks(th)
+
+
+def test_a_stacked_series_sweep_equals_one_variant_at_a_time():
+    """A mass × motor × initial-SOC grid with the thermostat: evaluated in array passes with the
+    compiled strategy, every total equals the one-at-a-time event-loop chain within round-off."""
+    spec = SweepSpec("series_hev", ("udds",), (
+        parse_spec("chassis.mass_kg", [1150.0, 1300.0, 1450.0]),
+        parse_spec("motor.peak_power_w", [60e3, 110e3]),
+        parse_spec("battery.soc_init", [0.45, 0.6, 0.75]),
+        parse_spec("genset.min_power_w", [0.0, 8000.0]),
+        parse_spec("control.strategy", ["thermostat"])))
+    _, cycles, _, codes, plan = prepare(spec)
+    groups, errors = plan.build(codes)
+    assert not errors and len(groups) == 1
+    cyc = cycles[0]
+    iv = discretise(cyc)
+    out = {}
+    for solver in ("numpy", "numba"):
+        with kernels.using(solver):
+            out[solver], errs = evaluate_group(groups[0], cyc, iv)
+        assert not errs
+    a, b = out["numpy"], out["numba"]
+    scale = a["throughput_j"]
+    assert np.all(scale > 0)
+    for col in a:
+        if a[col].dtype.kind != "f" or not np.isfinite(a[col]).any():
+            continue
+        if col.endswith("_j"):
+            np.testing.assert_allclose(b[col], a[col], rtol=0, atol=1e-9 * scale.max(), err_msg=col)
+        else:
+            np.testing.assert_allclose(b[col], a[col], rtol=1e-9, atol=1e-12, err_msg=col)
+    assert np.all(np.abs(b["balance_residual_j"]) <= 1e-9 * b["throughput_j"])
+    # the grid really varies the outcome (fuel differs across variants)
+    assert np.ptp(b["fuel_j"]) > 0.01 * b["fuel_j"].mean()
+
+
+def test_series_sweeps_take_the_compiled_solver_sooner(monkeypatch):
+    monkeypatch.delenv("QSIM_KERNELS", raising=False)
+    n = kernels.AUTO_MIN_INTERVALS_SERIES
+    assert kernels.for_sweep(n, series=True) == "numba"
+    assert kernels.for_sweep(n, series=False) == "numpy"
+    assert kernels.for_sweep(n - 1, series=True) == "numpy"
