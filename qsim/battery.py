@@ -171,19 +171,24 @@ def fixed_point_current_a(solve, power_w: F64, tol: float, max_iter: int) -> tup
 
 
 def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
-         tol: float = 1e-10, max_iter: int = 30) -> BatteryFlow:
+         tol: float = 1e-10, max_iter: int = 30, path=None) -> BatteryFlow:
     """Evaluate the Rint pack for a terminal power demand (see the module docstring).
 
     The SOC path is solved by the compiled step-by-step solver when :func:`qsim.kernels.rint_solver`
     provides one (numba installed, ``QSIM_KERNELS`` not ``numpy``; each interval's current to ``tol``
     of itself), otherwise by the array fixed point (every current to ``tol`` of the largest).
+    ``path``: that solution, ``(OCV, R, current, SOC at the end, infeasible)``, when the caller
+    already has it for exactly this power (a series hybrid's compiled strategy solves the pack in
+    its own pass: :func:`qsim.rint_kernel.hysteresis`).
     """
     power_w = np.asarray(power_w, dtype=float)
     soc0 = np.asarray(soc_init, dtype=float)
     eta_c = p.eta_c
     charging = power_w < 0.0
     eff = np.where(charging, eta_c, 1.0)
-    ocv, r, current, soc_end, infeasible = _soc_path(p, power_w, dt_s, soc0, charging, eff, tol, max_iter)
+    if path is None:
+        path = _soc_path(p, power_w, dt_s, soc0, charging, eff, tol, max_iter)
+    ocv, r, current, soc_end, infeasible = path
     dq = eff * current * dt_s
     chem = ocv * current
     internal = current * current * r

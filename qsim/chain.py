@@ -73,11 +73,12 @@ def evaluate(vehicle: Vehicle, iv: Intervals, soc_init: float | F64 | None = Non
     raise OptionError(f"powertrain {vehicle.powertrain!r} is not supported by this chain")
 
 
-def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init) -> BatteryFlow:
-    """The vehicle's battery model (``rint``, ``rc`` or ``kibam``) for a terminal power demand."""
+def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init, path=None) -> BatteryFlow:
+    """The vehicle's battery model (``rint``, ``rc`` or ``kibam``) for a terminal power demand
+    (``path``: the Rint pack's SOC solution for it, when already solved; :func:`qsim.battery.rint`)."""
     model = veh.battery_model
     if model is None:
-        return rint(veh.battery, power_w, dt_s, soc_init)
+        return rint(veh.battery, power_w, dt_s, soc_init, path=path)
     from .battery_kibam import KibamParams, kibam
     from .battery_rc import RCParams, rc
 

@@ -225,9 +225,10 @@ def hysteresis(bus_w, dt_s, soc_start, rows, table, rule, *, level_w, soc_low, s
     range; ``initial_flag`` ``None`` starts the flag as ``SOC < soc_low``. Each value is a scalar
     or one per row (``(M,)`` or ``(M, 1)``, as stacked design variants are).
 
-    Returns ``(genset_power_w, engine_on, flag_events, soc_end)``: the first two shaped like the
-    rows of ``bus_w``, the events per row, and the SOC path the decisions saw — the pack's own for
-    the battery power ``bus_w − genset_power_w``.
+    Returns ``(genset_power_w, engine_on, flag_events, path)``: the first two shaped like the
+    rows of ``bus_w``, the events per row, and the pack's solution the decisions saw for the battery
+    power ``bus_w − genset_power_w`` — ``(OCV, R, current, SOC at the end, infeasible)`` as
+    :func:`solve` returns it (so the chain's battery stage need not solve it again).
     """
     flag = -1.0 if initial_flag is None else float(bool(initial_flag))
     cols = [np.asarray(v, dtype=np.float64).reshape(-1) for v in
@@ -256,7 +257,9 @@ def hysteresis(bus_w, dt_s, soc_start, rows, table, rule, *, level_w, soc_low, s
     events = np.zeros(m, dtype=np.int64)
     soc_path(bus, dt, soc0, rows, tol, *table, out, infeasible, RULES[rule], par, gen, on, events)
     lead = shape[:-1] if m == int(np.prod(shape[:-1])) else (m,)
-    return gen.reshape(lead + (t,)), on.reshape(lead + (t,)), events.reshape(lead), out[3].reshape(lead + (t,))
+    ocv, r, cur, soc = (o.reshape(lead + (t,)) for o in out)
+    path = (ocv, r, cur, soc, infeasible.reshape(lead + (t,)))
+    return gen.reshape(lead + (t,)), on.reshape(lead + (t,)), events.reshape(lead), path
 
 
 # placeholders for the controller's arguments when there is none (ctl = 0)

@@ -110,7 +110,8 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     name = veh.control.strategy
     dec = run_strategy(prob, name)
     gs = genset_flow(veh.genset, dec.genset_power_w, dec.engine_on, iv.dt_s)
-    bat = battery_flow(veh, bus - gs.electric_power_w, iv.dt_s, dec.soc_init)
+    # a compiled rule strategy has solved the pack for exactly this power in its own pass
+    bat = battery_flow(veh, bus - gs.electric_power_w, iv.dt_s, dec.soc_init, path=dec.info.get("battery_path"))
     wh, mf, acc, aux, rl = side["wheel"], side["motor"], side["accessories"], side["auxiliaries"], side["road"]
     limits = limits_bev(wh, mf, bat)
     power = {

@@ -59,9 +59,9 @@ def thermostat(prob: Problem) -> Decision:
         p = np.minimum(np.maximum(p_set, lo), hi)
         return p, forced | flag
 
-    p, on, events = _hysteresis(prob, "thermostat", c.soc_low, c.soc_high, p_set, plan)
+    p, on, events, path = _hysteresis(prob, "thermostat", c.soc_low, c.soc_high, p_set, plan)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
-                    info={"genset_set_power_w": p_set, "flag_events": events})
+                    info={"genset_set_power_w": p_set, "flag_events": events, "battery_path": path})
 
 
 def follower_levels(prob: Problem) -> tuple[float, float]:
@@ -90,9 +90,9 @@ def power_follower(prob: Problem) -> Decision:
         want = (request >= p_on) | flag | (b > prob.discharge_max_w)
         return p, want
 
-    p, on, events = _hysteresis(prob, "power_follower", c.soc_low, c.soc_high, p_chg, plan, p_on)
+    p, on, events, path = _hysteresis(prob, "power_follower", c.soc_low, c.soc_high, p_chg, plan, p_on)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
-                    info={"on_power_w": p_on, "charge_power_w": p_chg, "flag_events": events})
+                    info={"on_power_w": p_on, "charge_power_w": p_chg, "flag_events": events, "battery_path": path})
 
 
 def compiled(prob: Problem) -> bool:
@@ -104,19 +104,19 @@ def compiled(prob: Problem) -> bool:
 
 def _hysteresis(prob: Problem, rule: str, soc_low: float, soc_high: float, level_w: float, plan: Planner,
                 on_power_w: float = 0.0):
-    """(genset power, engine on, flag events): compiled in one pass with the pack's SOC when
-    :func:`compiled`, else by the event loop :func:`_hysteresis_run`. Both implement the same rule
+    """(genset power, engine on, flag events, the pack's solution or None): compiled in one pass
+    with the pack's SOC when :func:`compiled`, else by the event loop :func:`_hysteresis_run`. Both implement the same rule
     (``plan`` and ``level_w``/``on_power_w`` describe it twice: as array code and as the
     kernel's parameters); ``tests/test_series.py`` checks that they decide alike."""
     if not compiled(prob):
-        return _hysteresis_run(prob, soc_low, soc_high, plan)
+        return (*_hysteresis_run(prob, soc_low, soc_high, plan), None)
     g, b = prob.genset, prob.battery
-    p, on, events, _ = kernels.rule_solver()(
+    p, on, events, path = kernels.rule_solver()(
         prob.bus_power_w, prob.dt_s, prob.soc_init, b._kernel_rows, b._kernel_tables, rule, level_w=level_w,
         soc_low=soc_low, soc_high=soc_high, discharge_max_w=prob.discharge_max_w, charge_max_w=prob.charge_max_w,
         genset_min_w=g.min_power_w, genset_max_w=g.max_power_w, min_on_s=g.min_on_time_s,
         min_off_s=g.min_off_time_s, on_power_w=on_power_w, initial_flag=prob.initial_flag)
-    return p, on, (int(events) if np.ndim(events) == 0 else events)
+    return p, on, (int(events) if np.ndim(events) == 0 else events), path
 
 
 def _hysteresis_run(prob: Problem, soc_low: float, soc_high: float, plan: Planner):

@@ -142,3 +142,19 @@ def test_series_sweeps_take_the_compiled_solver_sooner(monkeypatch):
     assert kernels.for_sweep(n, series=True) == "numba"
     assert kernels.for_sweep(n, series=False) == "numpy"
     assert kernels.for_sweep(n - 1, series=True) == "numpy"
+
+
+def test_the_battery_stage_reuses_the_strategys_pack_solution_exactly(veh):
+    """With the compiled strategy the chain's battery takes the SOC solution from the strategy's
+    pass; it must be the one the battery model itself gives for that power."""
+    from qsim.battery import rint
+
+    iv = discretise(qsim.load_cycle("udds"))
+    v = with_strategy(veh, "thermostat")
+    with kernels.using("numba"):
+        fl = qsim.chain.evaluate(v, iv, 0.55)
+        assert fl.extra["decision"].info["battery_path"] is not None
+        power = fl.extra["timeseries"]["bus_power_w"] - fl.extra["genset"].electric_power_w
+        ref = rint(v.battery, power, iv.dt_s, 0.55)
+    for name in ("soc", "current_a", "ocv_v", "resistance_ohm", "terminal_power_w", "unserved_w"):
+        np.testing.assert_array_equal(getattr(fl.battery, name), getattr(ref, name), err_msg=name)
