@@ -72,9 +72,10 @@ def cli() -> None:
     A backward quasi-static calculator: from a prescribed speed trace it works back from the wheels
     through final drive, gearbox, motor or engine, power bus and battery.
 
-    Environment: QSIM_KERNELS picks the battery SOC solver. auto (default): the array solver,
-    except in sweeps of 4 million variant-intervals or more when numba is installed (pip install
-    'qsim[fast]'), which take the compiled one; numba or numpy: always that one.
+    Environment: QSIM_KERNELS picks the battery SOC solver (and with it how a series hybrid's
+    thermostat and power follower run). auto (default): the array solver, except in sweeps of 4
+    million variant-intervals or more (a series hybrid's: 0.5 million) when numba is installed
+    (pip install 'qsim[fast]'), which take the compiled one; numba or numpy: always that one.
 
     \b
     Example:

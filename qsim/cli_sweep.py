@@ -181,8 +181,10 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
     KEY is a dotted TOML key of the vehicle file (chassis.mass_kg, battery.cells_parallel,
     motor.peak_power_w, …). Writes one row per variant × cycle (the varied keys, energy totals,
     losses, trace miss, error) to a Parquet dataset that pyarrow, pandas or polars read as one table.
-    Sweeps of 4 million variant-intervals or more (≈ 3 000 UDDS variants) use the compiled battery
-    solver when numba is installed (QSIM_KERNELS, see qsim --help); the last line says which ran.
+    Sweeps of 4 million variant-intervals or more (≈ 3 000 UDDS variants; a series hybrid's from
+    0.5 million, ≈ 400) use the compiled battery solver when numba is installed (QSIM_KERNELS, see
+    qsim --help); the last line says which ran. A series hybrid with the thermostat or power
+    follower then runs its variants in array passes too; otherwise one variant at a time.
 
     \b
     Examples:
