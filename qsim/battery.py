@@ -219,6 +219,25 @@ def rint_soc(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64, tol:
                      np.where(charging, p.eta_c, 1.0), tol, max_iter)[3]
 
 
+def rint_soc_tracks(p: RintParams, power_w: F64, dt_s: F64, soc_reported: float, soc_iterated: float,
+                    tol: float = 1e-10, max_iter: int = 30) -> tuple[F64, F64]:
+    """:func:`rint_soc` continued from a state whose two SOCs differ, for a strategy that solves a
+    trajectory piece by piece: the SOC the OCV is evaluated at (which carries ``2·P/OCV`` through
+    intervals the pack cannot deliver) and the reported one (which carries the current of maximum
+    power there; see :func:`_fixed_point`). Returns both paths (reported, iterated), so that the
+    pieces join into exactly the trajectory :func:`rint` gives for the whole."""
+    power_w = np.asarray(power_w, dtype=float)
+    charging = power_w < 0.0
+    eff = np.where(charging, p.eta_c, 1.0)
+    ocv, _, cur, soc_end, infeasible = _soc_path(p, power_w, dt_s, np.asarray(soc_iterated, dtype=float),
+                                                 charging, eff, tol, max_iter)
+    reported = soc_end + (soc_reported - soc_iterated)  # the currents depend on the iterated track only
+    if not infeasible.any():
+        return reported, soc_end
+    cur_iter = np.where(infeasible, 2.0 * power_w / ocv, cur)
+    return reported, soc_iterated - np.cumsum(cur_iter * eff * dt_s / p.capacity_c, axis=-1)
+
+
 def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging, eff, tol: float, max_iter: int):
     """(OCV, R, current, SOC at the end, infeasible) per interval, by the compiled solver when
     :func:`qsim.kernels.rint_solver` gives one, else by the array fixed point."""

@@ -36,7 +36,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from .battery import RintParams, rint_soc
+from .battery import RintParams, rint_soc, rint_soc_tracks
 from .errors import OptionError, did_you_mean
 from .genset import GensetParams
 
@@ -110,6 +110,17 @@ def soc_path(prob: Problem, power_w: F64, dt_s: F64, soc0: float) -> F64:
     if prob.plant is not None:
         return prob.plant(power_w, dt_s, soc0)
     return rint_soc(prob.battery, power_w, dt_s, soc0)
+
+
+def soc_tracks(prob: Problem, power_w: F64, dt_s: F64, soc0: float, soc_iterated0: float) -> tuple[F64, F64]:
+    """:func:`soc_path` for a piece of a trajectory that continues an earlier piece: (reported SOC,
+    the SOC the pack's OCV is evaluated at), from both at the piece's start
+    (:func:`qsim.battery.rint_soc_tracks`; they differ only after an interval the pack cannot
+    deliver). A plant model has one SOC."""
+    if prob.plant is not None:
+        s = prob.plant(power_w, dt_s, soc0)
+        return s, s
+    return rint_soc_tracks(prob.battery, power_w, dt_s, soc0, soc_iterated0)
 
 
 def battery_step(p: RintParams, soc: F64 | float, power_w: F64, dt_s: F64 | float,

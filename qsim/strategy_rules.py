@@ -18,7 +18,7 @@ and off times apply (:func:`qsim.strategies.enforce_min_times`).
 The sequential part is :func:`_hysteresis_run`, a loop over the flag's switching events rather
 than over time steps: from the current interval it evaluates the rest of the cycle (in chunks of
 ``CHUNK`` intervals) with the flag held, computes that SOC trajectory with the chain's own battery
-(:func:`qsim.strategies.soc_path`), finds the first threshold crossing with an array search, keeps
+(:func:`qsim.strategies.soc_tracks`, continued from the previous piece's state), finds the first threshold crossing with an array search, keeps
 the intervals up to it and flips the flag there. So the SOC the flag reacts to is exactly the SOC the
 chain reports afterwards.
 
@@ -37,7 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels
-from .strategies import Decision, Problem, enforce_min_times, power_bounds, soc_path
+from .strategies import Decision, Problem, enforce_min_times, power_bounds, soc_tracks
 
 F64 = NDArray[np.float64]
 CHUNK = 1024  # intervals evaluated per look-ahead while searching for the next switching event
@@ -134,7 +134,7 @@ def _hysteresis_run(prob: Problem, soc_low: float, soc_high: float, plan: Planne
     bus = prob.bus_power_w
     p_out = np.zeros(n)
     on_out = np.zeros(n, dtype=bool)
-    soc = prob.soc_init
+    soc = soc_it = prob.soc_init  # reported SOC, and the one the OCV is evaluated at (qsim.battery)
     flag = (soc < soc_low) if prob.initial_flag is None else bool(prob.initial_flag)
     prev_on, elapsed = False, np.inf
     k, events = 0, 0
@@ -144,13 +144,13 @@ def _hysteresis_run(prob: Problem, soc_low: float, soc_high: float, plan: Planne
         p, want = plan(flag, sl)
         on = enforce_min_times(want, dt[sl], g.min_on_time_s, g.min_off_time_s, prev_on, elapsed)
         p = np.where(on, p, 0.0)
-        s = soc_path(prob, bus[sl] - p, dt[sl], soc)
+        s, s_it = soc_tracks(prob, bus[sl] - p, dt[sl], soc, soc_it)
         cross = (s > soc_high) if flag else (s < soc_low)
         hit = np.flatnonzero(cross)
         m = int(hit[0]) + 1 if hit.size else end - k  # intervals kept
         p_out[k:k + m] = p[:m]
         on_out[k:k + m] = on[:m]
-        soc = float(s[m - 1])
+        soc, soc_it = float(s[m - 1]), float(s_it[m - 1])
         kept = on[:m]
         changes = np.flatnonzero(kept[1:] != kept[:-1])
         if changes.size == 0 and bool(kept[0]) == prev_on:

@@ -13,6 +13,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import qsim
 from qsim import kernels
@@ -158,3 +160,62 @@ def test_the_battery_stage_reuses_the_strategys_pack_solution_exactly(veh):
         ref = rint(v.battery, power, iv.dt_s, 0.55)
     for name in ("soc", "current_a", "ocv_v", "resistance_ohm", "terminal_power_w", "unserved_w"):
         np.testing.assert_array_equal(getattr(fl.battery, name), getattr(ref, name), err_msg=name)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), rule=st.sampled_from(["thermostat", "power_follower"]),
+       lo=st.floats(0.3, 0.6), width=st.floats(0.0005, 0.1), soc0=st.floats(0.25, 0.75),
+       min_on=st.sampled_from([0.0, 5.0, 30.0]), min_off=st.sampled_from([0.0, 3.0, 20.0]),
+       dis_max=st.sampled_from([np.inf, 25e3]), g_min=st.sampled_from([0.0, 4000.0]),
+       flag=st.sampled_from([None, False, True]))
+def test_compiled_rules_equal_the_event_loop_on_random_demands(veh, seed, rule, lo, width, soc0, min_on, min_off,
+                                                              dis_max, g_min, flag):
+    """Random bus demands (drive and regeneration, uneven steps) and controller settings: the
+    compiled pass and the array event loop make the same decisions."""
+    rng = np.random.default_rng(seed)
+    t = 300
+    bus = np.cumsum(rng.normal(0.0, 4000.0, t)) + rng.normal(5000.0, 3000.0)
+    dt = rng.choice([0.5, 1.0, 2.0], t)
+    v = with_strategy(veh, rule)
+    v = replace(v, genset=replace(v.genset, min_on_time_s=min_on, min_off_time_s=min_off, min_power_w=g_min),
+                control=v.control.model_copy(update={
+                    "thermostat": v.control.thermostat.model_copy(update={"soc_low": lo, "soc_high": lo + width}),
+                    "power_follower": v.control.power_follower.model_copy(update={"soc_low": lo,
+                                                                                  "soc_high": lo + width})}))
+    # a small pack (one module in parallel) so that the SOC crosses the thresholds within the trace
+    bat = replace(v.battery, cells_parallel=1.0, capacity_ah=0.5, max_discharge_power_w=dis_max)
+    base = problem(v, discretise(qsim.load_cycle("udds")), np.zeros(1369), soc0)
+    prob = replace(base, bus_power_w=bus, dt_s=dt, battery=bat, discharge_max_w=dis_max, initial_flag=flag)
+    with kernels.using("numpy"):
+        a = run(prob, rule)
+    with kernels.using("numba"):
+        b = run(prob, rule)
+    assert a.info["flag_events"] == b.info["flag_events"]
+    np.testing.assert_array_equal(a.engine_on, b.engine_on)
+    np.testing.assert_allclose(b.genset_power_w, a.genset_power_w, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("solver", ["numpy", "numba"])
+def test_soc_pieces_join_into_the_whole_trajectory_through_undeliverable_intervals(veh, solver):
+    """A strategy solving the pack piece by piece (the event loop) continues both SOC tracks, so
+    its pieces give exactly the whole-trace SOC of the chain's battery even where the demand
+    exceeds what the pack can deliver (there the two tracks part)."""
+    from qsim.battery import rint
+    from qsim.strategies import soc_tracks
+
+    bat = replace(veh.battery, cells_parallel=1.0, capacity_ah=0.5)
+    rng = np.random.default_rng(3)
+    power = np.concatenate((rng.normal(5e3, 3e3, 40), np.full(10, 90e3), rng.normal(-4e3, 2e3, 60)))
+    dt = np.ones(power.size)
+    prob = replace(problem(with_strategy(veh, "thermostat"), discretise(qsim.load_cycle("udds")), np.zeros(1369),
+                           0.6), battery=bat)
+    with kernels.using(solver):
+        whole = rint(bat, power, dt, 0.6)
+        assert whole.unserved_w.any()  # the case has undeliverable intervals
+        soc = soc_it = 0.6
+        pieces = []
+        for lo, hi in ((0, 45), (45, 48), (48, 80), (80, power.size)):
+            s, s_it = soc_tracks(prob, power[lo:hi], dt[lo:hi], soc, soc_it)
+            pieces.append(s)
+            soc, soc_it = float(s[-1]), float(s_it[-1])
+    np.testing.assert_allclose(np.concatenate(pieces), whole.soc, rtol=0, atol=1e-12)
