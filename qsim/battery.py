@@ -43,6 +43,10 @@ from numpy.typing import NDArray
 from . import kernels
 
 F64 = NDArray[np.float64]
+#: Passes the array solver may take. A car pack converges in 6–7; a pack small for its demand
+#: (strong coupling of current and SOC, e.g. a 0.5 Ah module string at tens of kW) needed ~40, and
+#: a cap below that returned an unconverged SOC path (3e-7 off): the cap is only a safeguard.
+MAX_PASSES = 200
 
 
 @dataclass(frozen=True)
@@ -171,7 +175,7 @@ def fixed_point_current_a(solve, power_w: F64, tol: float, max_iter: int) -> tup
 
 
 def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
-         tol: float = 1e-10, max_iter: int = 30, path=None) -> BatteryFlow:
+         tol: float = 1e-10, max_iter: int = MAX_PASSES, path=None) -> BatteryFlow:
     """Evaluate the Rint pack for a terminal power demand (see the module docstring).
 
     The SOC path is solved by the compiled step-by-step solver when :func:`qsim.kernels.rint_solver`
@@ -210,7 +214,7 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
 
 
 def rint_soc(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64, tol: float = 1e-10,
-             max_iter: int = 30) -> F64:
+             max_iter: int = MAX_PASSES) -> F64:
     """The SOC at the end of each interval of :func:`rint`, without its energy lines (what a
     strategy's look-ahead needs)."""
     power_w = np.asarray(power_w, dtype=float)
@@ -220,7 +224,7 @@ def rint_soc(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64, tol:
 
 
 def rint_soc_tracks(p: RintParams, power_w: F64, dt_s: F64, soc_reported: float, soc_iterated: float,
-                    tol: float = 1e-10, max_iter: int = 30) -> tuple[F64, F64]:
+                    tol: float = 1e-10, max_iter: int = MAX_PASSES) -> tuple[F64, F64]:
     """:func:`rint_soc` continued from a state whose two SOCs differ, for a strategy that solves a
     trajectory piece by piece: the SOC the OCV is evaluated at (which carries ``2·P/OCV`` through
     intervals the pack cannot deliver) and the reported one (which carries the current of maximum

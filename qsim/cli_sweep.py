@@ -130,8 +130,9 @@ def _print_analysis(a: dict, fmt: str) -> None:
 
 
 summary_options = [
-    click.option("--objective", help="Column to rank by (default: electric_wh_per_km, or fuel_l_per_100km "
-                                     "without a battery)."),
+    click.option("--objective", help="Column to rank by (default: electric_wh_per_km for battery-electric "
+                                     "variants, fuel_cs_corrected_l_per_100km for hybrids, else "
+                                     "fuel_l_per_100km)."),
     click.option("--top", type=click.IntRange(1), default=10, show_default=True, help="Variants to show."),
     click.option("--maximize", is_flag=True, help="Rank the largest values first."),
     click.option("--cycle", "only_cycle", help="Rank by this cycle only (default: mean over the cycles)."),

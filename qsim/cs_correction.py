@@ -50,5 +50,18 @@ def cs_factor(battery: RintParams, line: OperatingLine, soc_target: float, charg
     return 1.0 / (line.best_efficiency * charge_efficiency(battery, soc_target, p))
 
 
+def cs_factors(battery: RintParams, line: OperatingLine, soc_target, charge_max_w, n: int) -> np.ndarray:
+    """:func:`cs_factor` for ``n`` design variants at once: the pack's parameters and
+    ``charge_max_w`` scalars or stacked ``(n, 1)``, ``soc_target`` a scalar or ``(n,)``."""
+    soc = np.broadcast_to(np.reshape(np.asarray(soc_target, dtype=float), (-1, 1)), (n, 1))
+    p = -np.abs(np.minimum(line.best_power_w, charge_max_w)) * np.ones((n, 1))
+    ocv = battery.ocv_v(soc)
+    r = battery.resistance_ohm(soc, np.ones((n, 1), dtype=bool))
+    cur = 2.0 * p / (ocv + np.sqrt(ocv * ocv - 4.0 * r * p))
+    eta_c = battery.eta_c * np.ones((n, 1))
+    eff = np.where(p == 0.0, eta_c, eta_c * ocv * np.divide(cur, p, out=np.zeros_like(p), where=p != 0.0))
+    return (1.0 / (line.best_efficiency * eff)).reshape(n)
+
+
 def corrected_fuel_j(fuel_j: float, released_j: float, factor: float) -> float:
     return fuel_j + factor * released_j

@@ -394,6 +394,7 @@ def units(keys: Sequence[str]) -> dict[str, str]:
     cols = ["variant", "cycle", *keys, *summary_columns(), "error"]
     out = {c: unit_of(c.rsplit(".", 1)[-1]) for c in cols}
     out.update(electric_wh_per_km="Wh/km", fuel_l_per_100km="L/100km", co2_g_per_km="g/km",
+               fuel_cs_corrected_l_per_100km="L/100km", cs_factor="J/J",
                soc_start="fraction", soc_end="fraction", trace_miss_intervals="-", variant="-", cycle="-")
     return out
 
@@ -683,11 +684,17 @@ def read_results(path: str | Path):
 
 
 def default_objective(df) -> str:
-    """``electric_wh_per_km`` when the variants use a battery, else ``fuel_l_per_100km``."""
+    """``fuel_cs_corrected_l_per_100km`` for hybrids (fuel and a battery), ``electric_wh_per_km``
+    for battery-electric variants, else ``fuel_l_per_100km``."""
     import numpy as np
 
-    e = df.get("battery_j")
-    if e is not None and np.nanmax(np.abs(e.to_numpy(dtype=float)), initial=0.0) > 0:
+    def some(col: str) -> bool:
+        c = df.get(col)
+        return c is not None and bool(np.nanmax(np.abs(c.to_numpy(dtype=float)), initial=0.0) > 0)
+
+    if some("fuel_cs_corrected_l_per_100km"):
+        return "fuel_cs_corrected_l_per_100km"
+    if some("battery_j") and not some("fuel_j"):
         return "electric_wh_per_km"
     return "fuel_l_per_100km"
 

@@ -249,6 +249,29 @@ TOTALS = ("duration_s", "distance_m", "test_mass_kg", "fuel_j", "fuel_g", "fuel_
           "trace_miss_worst_shortfall_w", "trace_miss_worst_time_s")
 
 
+#: Hybrid columns (NaN for the other powertrains): the charge-sustaining-corrected fuel of
+#: :mod:`qsim.cs_correction`, as in a single run's summary, so that variants ending at different
+#: SOCs compare fairly.
+HYBRID = ("cs_factor", "fuel_cs_corrected_j", "fuel_cs_corrected_l_per_100km")
+
+
+def _hybrid_columns(flows: Flows, batch: Vehicle, fuel_j: np.ndarray, km: float, n: int) -> dict[str, np.ndarray]:
+    if batch.powertrain != "series_hev":
+        return {c: np.full(n, np.nan) for c in HYBRID}
+    single = flows.extra.get("summary")
+    if single is not None:  # one variant: exactly the single run's figures
+        return {c: _col(single[c], n) for c in HYBRID}
+    from .cs_correction import cs_factors
+
+    ctl, b = batch.control, batch.battery
+    target = ctl.soc_target if ctl.soc_target is not None else batch.soc_init
+    k = cs_factors(b, batch.genset.line, target, b.max_charge_power_w, n)
+    fuel_cs_j = fuel_j + k * _col(integrate(flows.battery.stored_power_w, flows.intervals.dt_s), n)
+    litres = fuel_cs_j / _col(batch.engine.lhv_jpkg, n) / _col(batch.engine.density_kgpl, n)
+    return {"cs_factor": k, "fuel_cs_corrected_j": fuel_cs_j,
+            "fuel_cs_corrected_l_per_100km": litres / km * 100.0 if km > 0 else np.zeros(n)}
+
+
 def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> dict[str, np.ndarray]:
     """Per-variant totals of a stacked run, with the keys of :meth:`qsim.result.Result.summary`.
 
@@ -282,6 +305,7 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
     out.update(fuel_j=fuel_j, fuel_g=fuel_g, fuel_l=fuel_l,
                fuel_l_per_100km=fuel_l / km * 100.0 if km > 0 else zero,
                co2_g_per_km=co2_g / km if km > 0 else zero)
+    out.update(_hybrid_columns(flows, batch, fuel_j, km, n))
     battery_j = battery_terminal_j = zero
     soc_start = soc_end = nan
     if flows.battery is not None:
@@ -331,7 +355,7 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
 
 def summary_columns() -> list[str]:
     """Names of the columns :func:`summaries` returns, in order."""
-    return ([*TOTALS, "trace_miss_limit"] + [f"loss_{k}_j" for k in SINKS]
+    return ([*TOTALS, "trace_miss_limit", *HYBRID] + [f"loss_{k}_j" for k in SINKS]
             + [f"loss_group_{g}_j" for g in GROUPS] + [f"source_{k}_j" for k in SOURCES])
 
 

@@ -267,3 +267,25 @@ def test_a_bad_solver_choice_is_an_error(monkeypatch):
     monkeypatch.setenv("QSIM_KERNELS", "fortran")
     with pytest.raises(OptionError, match="QSIM_KERNELS"):
         rint(pack(), np.array([1e3]), np.array([1.0]), 0.5)
+
+
+def test_the_array_solver_iterates_to_convergence_on_a_strongly_coupled_pack(monkeypatch):
+    """A pack small for its demand (40 modules of 0.5 Ah at ±20 kW, some intervals beyond what it can
+    deliver) couples current and SOC strongly: the array fixed point needs ~40 passes there. It must
+    reach the step-by-step solution; its earlier cap of 30 passes returned a path 1.7e-6 off."""
+    pytest.importorskip("numba")
+    from dataclasses import replace
+
+    bat = replace(qsim.load_vehicle("series_hev").battery, cells_parallel=1.0, capacity_ah=0.5)
+    rng = np.random.default_rng(2)
+    p = 20e3 * np.sin(np.arange(200) / 9.0) + rng.normal(0.0, 3e3, 200)
+    dt = np.ones(200)
+    monkeypatch.setenv("QSIM_KERNELS", "numba")  # both solvers here, whichever the fixture set
+    ref = rint(bat, p, dt, 0.6)
+    monkeypatch.setenv("QSIM_KERNELS", "numpy")
+    got = rint(bat, p, dt, 0.6)
+    capped = rint(bat, p, dt, 0.6, max_iter=30)
+    assert ref.unserved_w.any()
+    assert np.abs(capped.soc - ref.soc).max() > 1e-7  # the case needs more than 30 passes
+    np.testing.assert_allclose(got.soc, ref.soc, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.current_a, ref.current_a, rtol=1e-8, atol=1e-6)

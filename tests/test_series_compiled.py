@@ -174,7 +174,7 @@ def test_compiled_rules_equal_the_event_loop_on_random_demands(veh, seed, rule, 
     compiled pass and the array event loop make the same decisions."""
     rng = np.random.default_rng(seed)
     t = 300
-    bus = np.cumsum(rng.normal(0.0, 4000.0, t)) + rng.normal(5000.0, 3000.0)
+    bus = np.clip(np.cumsum(rng.normal(0.0, 2500.0, t)) + rng.normal(8000.0, 3000.0), -30e3, 45e3)
     dt = rng.choice([0.5, 1.0, 2.0], t)
     v = with_strategy(veh, rule)
     v = replace(v, genset=replace(v.genset, min_on_time_s=min_on, min_off_time_s=min_off, min_power_w=g_min),
@@ -182,8 +182,11 @@ def test_compiled_rules_equal_the_event_loop_on_random_demands(veh, seed, rule, 
                     "thermostat": v.control.thermostat.model_copy(update={"soc_low": lo, "soc_high": lo + width}),
                     "power_follower": v.control.power_follower.model_copy(update={"soc_low": lo,
                                                                                   "soc_high": lo + width})}))
-    # a small pack (one module in parallel) so that the SOC crosses the thresholds within the trace
-    bat = replace(v.battery, cells_parallel=1.0, capacity_ah=0.5, max_discharge_power_w=dis_max)
+    # the bundled pack (1.7 kWh): the SOC crosses the thresholds within the trace. (A pack far
+    # smaller for its demand — 0.5 Ah modules at tens of kW — can give an interval two
+    # self-consistent mid-point solutions where it cannot deliver, and the two solvers may then
+    # pick different ones: not a case for comparing decisions.)
+    bat = replace(v.battery, max_discharge_power_w=dis_max)
     base = problem(v, discretise(qsim.load_cycle("udds")), np.zeros(1369), soc0)
     prob = replace(base, bus_power_w=bus, dt_s=dt, battery=bat, discharge_max_w=dis_max, initial_flag=flag)
     with kernels.using("numpy"):
@@ -219,3 +222,59 @@ def test_soc_pieces_join_into_the_whole_trajectory_through_undeliverable_interva
             pieces.append(s)
             soc, soc_it = float(s[-1]), float(s_it[-1])
     np.testing.assert_allclose(np.concatenate(pieces), whole.soc, rtol=0, atol=1e-12)
+
+
+def test_cs_factors_of_stacked_variants_equal_the_single_factor(veh):
+    """The per-variant charge-sustaining factor (stacked pack sizes, charge limits and target SOCs)
+    equals :func:`cs_factor` of each variant built on its own."""
+    from qsim.cs_correction import cs_factor, cs_factors
+
+    par = np.array([1.0, 2.0, 3.0])
+    chg = np.array([np.inf, 5000.0, 20000.0])
+    soc = np.array([0.4, 0.6, 0.75])
+    stacked = replace(veh.battery, cells_parallel=par[:, None], max_charge_power_w=chg[:, None])
+    got = cs_factors(stacked, veh.genset.line, soc, stacked.max_charge_power_w, 3)
+    for i in range(3):
+        one = replace(veh.battery, cells_parallel=par[i], max_charge_power_w=chg[i])
+        assert got[i] == pytest.approx(cs_factor(one, veh.genset.line, soc[i], chg[i]), rel=1e-12)
+    assert got[1] != pytest.approx(got[0], rel=1e-3)  # the variants really differ
+
+
+def test_a_hybrid_sweep_ranks_by_the_cs_corrected_fuel(tmp_path):
+    """Hybrid variants end at different SOCs: their sweep rows carry the CS-corrected fuel of a single
+    run, and the summary ranks by it unless told otherwise."""
+    from qsim.sweep import analyse, run_sweep
+
+    spec = SweepSpec("series_hev", ("udds",), (parse_spec("chassis.mass_kg", [1200.0, 1400.0]),
+                                                parse_spec("control.strategy", ["thermostat"])))
+    run_sweep(spec, tmp_path / "h.parquet", workers=1)
+    a = analyse(tmp_path / "h.parquet")
+    assert a["objective"] == "fuel_cs_corrected_l_per_100km"
+    import pandas as pd
+
+    df = pd.read_parquet(tmp_path / "h.parquet")
+    assert np.all(df["fuel_cs_corrected_l_per_100km"] > 0) and np.all(df["cs_factor"] > 1.0)
+    # corrected = raw + k·released, in J
+    released = df["source_battery_stored_j"].to_numpy()
+    np.testing.assert_allclose(df["fuel_cs_corrected_j"], df["fuel_j"] + df["cs_factor"] * released, rtol=1e-12)
+    # and each row is the single run's figure
+    for mass in (1200.0, 1400.0):
+        one = qsim.simulate(qsim.load_vehicle("series_hev", {"chassis.mass_kg": mass,
+                                                             "control.strategy": "thermostat"}), "udds").summary()
+        row = df[df["chassis.mass_kg"] == mass].iloc[0]
+        for c in ("cs_factor", "fuel_cs_corrected_j", "fuel_cs_corrected_l_per_100km"):
+            assert row[c] == pytest.approx(one[c], rel=1e-12), c
+
+
+def test_default_objective_per_powertrain():
+    import pandas as pd
+
+    from qsim.sweep import default_objective
+
+    nan = float("nan")
+    assert default_objective(pd.DataFrame({"battery_j": [1e6], "fuel_j": [0.0],
+                                           "fuel_cs_corrected_l_per_100km": [nan]})) == "electric_wh_per_km"
+    assert default_objective(pd.DataFrame({"battery_j": [0.0], "fuel_j": [1e7],
+                                           "fuel_cs_corrected_l_per_100km": [nan]})) == "fuel_l_per_100km"
+    assert default_objective(pd.DataFrame({"battery_j": [-1e5], "fuel_j": [1e7],
+                                           "fuel_cs_corrected_l_per_100km": [4.4]})) == "fuel_cs_corrected_l_per_100km"
