@@ -45,7 +45,7 @@ from . import kernels
 F64 = NDArray[np.float64]
 #: Passes the array solver may take. A car pack converges in 6–7; a pack small for its demand
 #: (strong coupling of current and SOC, e.g. a 0.5 Ah module string at tens of kW) needed ~40, and
-#: a cap below that returned an unconverged SOC path (3e-7 off): the cap is only a safeguard.
+#: the former cap of 30 returned unconverged SOC paths (3e-7 … 1.7e-6 off): now only a safeguard.
 MAX_PASSES = 200
 
 
