@@ -33,26 +33,16 @@ from .genset import OperatingLine
 J1711_WAIVER = 0.01  # |NEC| / fuel energy below which J1711 allows the uncorrected fuel
 
 
-def charge_efficiency(battery: RintParams, soc: float, power_w: float) -> float:
-    """Stored / terminal energy while charging at terminal power ``power_w`` (> 0 = charging power)."""
-    p = -abs(power_w)
-    ocv = float(battery.ocv_v(np.asarray(soc)))
-    r = float(battery.resistance_ohm(np.asarray(soc), np.asarray(True)))
-    cur = 2.0 * p / (ocv + np.sqrt(ocv * ocv - 4.0 * r * p))  # < 0
-    if p == 0.0:
-        return battery.eta_c
-    return float(battery.eta_c * ocv * cur / p)
-
-
 def cs_factor(battery: RintParams, line: OperatingLine, soc_target: float, charge_max_w: float = np.inf) -> float:
-    """``k = 1/(η_genset,best·η_charge)``: fuel J per J of stored energy (module docstring)."""
-    p = min(line.best_power_w, charge_max_w)
-    return 1.0 / (line.best_efficiency * charge_efficiency(battery, soc_target, p))
+    """``k = 1/(η_genset,best·η_charge)``: fuel J per J of stored energy (module docstring), where
+    ``η_charge`` is stored / terminal energy while charging at the best-efficiency power (capped
+    at ``charge_max_w``)."""
+    return float(cs_factors(battery, line, soc_target, charge_max_w, 1)[0])
 
 
 def cs_factors(battery: RintParams, line: OperatingLine, soc_target, charge_max_w, n: int) -> np.ndarray:
-    """:func:`cs_factor` for ``n`` design variants at once: the pack's parameters and
-    ``charge_max_w`` scalars or stacked ``(n, 1)``, ``soc_target`` a scalar or ``(n,)``."""
+    """:func:`cs_factor` for ``n`` design variants at once (``n = 1``: one vehicle): the pack's
+    parameters and ``charge_max_w`` scalars or stacked ``(n, 1)``, ``soc_target`` a scalar or ``(n,)``."""
     soc = np.broadcast_to(np.reshape(np.asarray(soc_target, dtype=float), (-1, 1)), (n, 1))
     p = -np.abs(np.minimum(line.best_power_w, charge_max_w)) * np.ones((n, 1))
     ocv = battery.ocv_v(soc)

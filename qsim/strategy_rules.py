@@ -107,7 +107,7 @@ def _hysteresis(prob: Problem, rule: str, soc_low: float, soc_high: float, level
     """(genset power, engine on, flag events, the pack's solution or None): compiled in one pass
     with the pack's SOC when :func:`compiled`, else by the event loop :func:`_hysteresis_run`. Both implement the same rule
     (``plan`` and ``level_w``/``on_power_w`` describe it twice: as array code and as the
-    kernel's parameters); ``tests/test_series.py`` checks that they decide alike."""
+    kernel's parameters); ``tests/test_series_compiled.py`` checks that they decide alike."""
     if not compiled(prob):
         return (*_hysteresis_run(prob, soc_low, soc_high, plan), None)
     g, b = prob.genset, prob.battery

@@ -240,6 +240,23 @@ def test_cs_factors_of_stacked_variants_equal_the_single_factor(veh):
     assert got[1] != pytest.approx(got[0], rel=1e-3)  # the variants really differ
 
 
+def test_cs_factor_by_hand(veh):
+    """Flat pack (OCV 350 V, R 0.1 Ω, η_c 0.98) charged at the genset's best power P: the charge
+    current solves R·I² + OCV·I − P = 0, η_charge = η_c·OCV·I/P, k = 1/(η_genset,best·η_charge);
+    with a 10 kW charge limit P is capped there."""
+    from qsim.cs_correction import cs_factor
+
+    flat = CellTable(soc=np.array([0.0, 1.0]), ocv_v=np.full(2, 350.0), r_discharge_ohm=np.full(2, 0.5),
+                     r_charge_ohm=np.full(2, 0.1), capacity_ah=40.0, coulombic_efficiency=0.98)
+    bat = RintParams(cell=flat, cells_series=1.0, cells_parallel=1.0)
+    line = veh.genset.line
+    for cap in (np.inf, 10e3):
+        p = min(line.best_power_w, cap)
+        i = (-350.0 + math.sqrt(350.0**2 + 4 * 0.1 * p)) / (2 * 0.1)
+        k = 1.0 / (line.best_efficiency * 0.98 * 350.0 * i / p)
+        assert cs_factor(bat, line, 0.6, cap) == pytest.approx(k, rel=1e-12)
+
+
 def test_a_hybrid_sweep_ranks_by_the_cs_corrected_fuel(tmp_path):
     """Hybrid variants end at different SOCs: their sweep rows carry the CS-corrected fuel of a single
     run, and the summary ranks by it unless told otherwise."""
