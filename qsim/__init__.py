@@ -7,6 +7,10 @@
 
 __version__ = "0.1.0"
 
+from . import allocator  # noqa: E402
+
+allocator.tune()  # heap settings for array passes (qsim.allocator; QSIM_MALLOC=system leaves them)
+
 from .cycle import Cycle, load_cycle  # noqa: E402
 from .errors import QsimError  # noqa: E402
 from .result import Result  # noqa: E402

@@ -210,7 +210,7 @@ def _conventional(veh: Vehicle, iv: Intervals, lv_shaft_w=None) -> Flows:
     idx = gearbox_stage.choose(veh, iv, cost=ef.fuel_rate_gps + 1e-9 * ef.speed_radps, infeasible=infeasible,
                                shape=shape)
     rl, wh, br, fd, gb, cl, ef, acc, aux = take((rl, wh, br, fd, gb, cl, ef, acc, aux), idx, shape)
-    stall = np.take_along_axis(np.broadcast_to(stall, shape), idx[None], 0)[0]
+    stall = gearbox_stage.stalled(cl, idx)  # the same flag, in the gears kept
     _, aux_alternator_w = aux_stage.engine_fed(aux, veh.accessories.alternator_efficiency)
     # with the clutch open the wheels still turn the driveline: its losses are covered first by the
     # braking the friction brakes would otherwise do; a positive demand left over is unserved

@@ -52,6 +52,12 @@ class EngineParams:
     fuel_cut: bool = True
     stop_at_standstill: bool = False
 
+    def __post_init__(self) -> None:
+        # the envelope curves usually share the fuel map's speed axis (ADVISOR's do): then the engine
+        # speeds are located on it once per evaluation, not three times (:func:`engine`)
+        shared = self.max_torque.shares_axis(self.fuel_map) and self.closed_throttle_torque.shares_axis(self.fuel_map)
+        object.__setattr__(self, "_shared_speed_axis", shared)
+
 
 @dataclass(frozen=True)
 class EngineFlow:
@@ -66,32 +72,43 @@ class EngineFlow:
     on: NDArray[np.bool_]
 
 
-def drag_torque(p: EngineParams, speed_radps: F64) -> F64:
-    """Closed-throttle (motoring) drag torque, ≤ 0."""
-    return p.closed_throttle_torque(speed_radps) * p.torque_scale
+def drag_torque(p: EngineParams, speed_radps: F64, cells=None) -> F64:
+    """Closed-throttle (motoring) drag torque, ≤ 0 (``cells``: the speeds located, :func:`engine`)."""
+    curve = p.closed_throttle_torque
+    return (curve(speed_radps) if cells is None else curve.at(cells)) * p.torque_scale
 
 
-def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None) -> F64:
+def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
+              cells=None) -> F64:
     """Fuel rate in g/s at the operating points (no mode logic); ``scale``: the torque scale of
-    those points where they are a subset of the engine's variants (default ``p.torque_scale``)."""
+    those points where they are a subset of the engine's variants (default ``p.torque_scale``);
+    ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
     s = p.torque_scale if scale is None else scale
-    return np.maximum(s * p.fuel_map(speed_radps, torque_nm / s), 0.0)
+    m = p.fuel_map
+    if np.ndim(s) == 0 and s == 1.0:  # (the unscaled engine: skip two passes that change nothing)
+        return np.maximum(m(speed_radps, torque_nm) if cells is None else m.at_x(cells, torque_nm), 0.0)
+    t = torque_nm / s
+    return np.maximum(s * (m(speed_radps, t) if cells is None else m.at_x(cells, t)), 0.0)
 
 
-def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray[np.bool_], rate: F64) -> F64:
+def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray[np.bool_], rate: F64,
+                       cells=None) -> F64:
     """Fuel with cut-off: none at the drag torque; between it and zero the cheaper of light firing
     (the map continued below its lowest torque) and sharing the interval between cut-off and firing
     at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``, so the fuel rate is continuous in ``T``."""
-    drag = drag_torque(p, speed)
+    drag = drag_torque(p, speed, cells)
     overrun = (torque <= 0.0) & ~idling
     cut = overrun & (torque <= drag * (1.0 - 1e-9) + 1e-9)  # at the drag torque, to round-off of the chain's sums
     band = overrun & ~cut
     rate = np.where(cut, 0.0, rate)
     if band.any():  # (a small share of the intervals: evaluate the map there only)
-        w, t, t_drag, scale = (np.broadcast_to(x, rate.shape)[band] for x in (speed, torque, drag, p.torque_scale))
+        at = np.flatnonzero(np.broadcast_to(band, rate.shape))  # (an index gather: cheaper than masks)
+        w, t, t_drag, scale = (x.reshape(-1)[at] if np.shape(x) == rate.shape
+                               else np.broadcast_to(x, rate.shape).reshape(-1)[at] if np.ndim(x) else x
+                               for x in (speed, torque, drag, p.torque_scale))
         shared = fuel_rate(p, w, np.zeros_like(w), scale) * (t - t_drag) / -t_drag
-        rate = rate.copy()
-        rate[band] = np.minimum(rate[band], shared)
+        flat = rate.reshape(-1)  # (rate is a fresh array here: np.where above)
+        flat[at] = np.minimum(flat[at], shared)
     return rate
 
 
@@ -105,15 +122,16 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
     else:  # (skip the masking work when start-stop is off: the common case)
         off = np.zeros(np.shape(torque_nm), dtype=bool)
         torque, speed = torque_nm, speed_radps
-    rate = fuel_rate(p, speed, torque)
+    cells = p.fuel_map.locate_x(speed) if p._shared_speed_axis else None
+    rate = fuel_rate(p, speed, torque, cells=cells)
     if p.idle_fuel_rate_gps is not None:
         rate = np.where(idling, p.idle_fuel_rate_gps, rate)
     if p.fuel_cut:
-        rate = _overrun_fuel_rate(p, speed, torque, idling, rate)
+        rate = _overrun_fuel_rate(p, speed, torque, idling, rate, cells)
     if p.stop_at_standstill:
         rate = np.where(off, 0.0, rate)
     fuel_power = rate * 1e-3 * p.lhv_jpkg
-    t_max = p.max_torque(speed) * p.torque_scale
+    t_max = (p.max_torque(speed) if cells is None else p.max_torque.at(cells)) * p.torque_scale
     return EngineFlow(torque_nm=torque, speed_radps=speed, fuel_rate_gps=rate, fuel_power_w=fuel_power,
                       loss_w=fuel_power - torque * speed, max_torque_nm=t_max,
                       over_torque=torque > t_max * (1 + 1e-9), over_speed=speed > p.max_speed_radps * (1 + 1e-9),

@@ -55,3 +55,8 @@ def stall(cl: ClutchFlow, shape: tuple[int, ...]) -> NDArray[np.bool_]:
     slipping = np.broadcast_to(cl.slipping, shape)
     higher = np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)) > 0
     return slipping & higher
+
+
+def stalled(cl: ClutchFlow, gear_index: NDArray[np.intp]) -> NDArray[np.bool_]:
+    """:func:`stall` of the gears kept: ``cl`` already reduced to them, ``gear_index`` their indices."""
+    return cl.slipping & (gear_index > 0)

@@ -92,8 +92,18 @@ class Map2D:
     def __call__(self, xq: ArrayLike, yq: ArrayLike) -> F64:
         """Bilinear interpolation at the query points (broadcast together)."""
         xq = np.asarray(xq, dtype=float)
-        yq = np.asarray(yq, dtype=float)
         i, fx = _locate(self.x, xq, self.policy, self.x_name, self.source, self._x_step)
+        return self.at_x((i, fx), yq)
+
+    def locate_x(self, xq: ArrayLike) -> tuple[NDArray[np.intp], F64]:
+        """The cells and fractions of ``xq`` on the first axis, for :meth:`at_x` (and for
+        :meth:`Curve.at` of curves on the same axis: located once, looked up several times)."""
+        return _locate(self.x, np.asarray(xq, dtype=float), self.policy, self.x_name, self.source, self._x_step)
+
+    def at_x(self, x_cells: tuple[NDArray[np.intp], F64], yq: ArrayLike) -> F64:
+        """Bilinear interpolation with the first axis already located (:meth:`locate_x`)."""
+        i, fx = x_cells
+        yq = np.asarray(yq, dtype=float)
         j, fy = _locate(self.y, yq, self.policy, self.y_name, self.source, self._y_step)
         ny = self.y.size
         flat = self._flat
@@ -122,6 +132,18 @@ class Curve:
 
     def __call__(self, xq: ArrayLike) -> F64:
         return np.interp(xq, self.x, self.y)
+
+    def at(self, x_cells: tuple[NDArray[np.intp], F64]) -> F64:
+        """The curve at points already located on its axis (cells and fractions from
+        :meth:`Map2D.locate_x` of a clipping map on the same axis; see :meth:`shares_axis`)."""
+        i, f = x_cells
+        y0 = self.y[i]
+        return y0 + (self.y[i + 1] - y0) * f
+
+    def shares_axis(self, m: "Map2D") -> bool:
+        """Whether :meth:`at` may take ``m``'s located points: the same axis, and a map that clips
+        (the curve is held constant beyond its ends, as a clipped map is)."""
+        return m.policy == "clip" and self.x.shape == m.x.shape and bool(np.array_equal(self.x, m.x))
 
 
 # --------------------------------------------------------------------------------------------

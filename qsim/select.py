@@ -13,33 +13,56 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+_FIELDS: dict[type, tuple[tuple[str, ...], bool]] = {}
+
+
+def _layout(cls: type) -> tuple[tuple[str, ...], bool]:
+    """A flow class's field names, and whether an instance can be filled directly (a plain dataclass:
+    no ``__post_init__``, no slots), several times faster than its generated ``__init__``."""
+    got = _FIELDS.get(cls)
+    if got is None:
+        direct = not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__")
+        got = _FIELDS[cls] = (tuple(f.name for f in dataclasses.fields(cls)), direct)
+    return got
+
+
 def take(flows, index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple:
     """Copies of the dataclasses ``flows`` (a sequence; ``None`` entries pass through) with each array
     field reduced to the candidates in ``index``.
 
     ``shape`` is the full (candidates, …, time) shape. Fields without the candidate axis (fewer
     dimensions, or a leading axis of length 1) are the same for every candidate and are kept as they
-    are (without that axis); only fields that differ between candidates are gathered.
+    are (without that axis); only fields that differ between candidates are gathered, each array
+    once however many fields hold it (one stage's output is often the next one's input).
     """
     nd = len(shape)
     rest = math.prod(shape[1:])
     flat = None
+    done: dict[int, np.ndarray] = {}
     out = []
     for flow in flows:
         if flow is None:
             out.append(None)
             continue
+        names, direct = _layout(type(flow))
         values = {}
-        for f in dataclasses.fields(flow):
-            v = getattr(flow, f.name)
+        for name in names:
+            v = getattr(flow, name)
             if not isinstance(v, np.ndarray) or v.ndim < nd:
-                values[f.name] = v
+                values[name] = v
             elif v.shape[0] == 1:
-                values[f.name] = v[0]
+                values[name] = v[0]
+            elif id(v) in done:
+                values[name] = done[id(v)]
             else:
                 if flat is None:
                     flat = index.reshape(-1) * rest + np.arange(rest)
                 full = np.broadcast_to(v, shape) if v.shape != shape else v
-                values[f.name] = np.ascontiguousarray(full).reshape(-1)[flat].reshape(shape[1:])
-        out.append(type(flow)(**values))
+                values[name] = done[id(v)] = np.ascontiguousarray(full).reshape(-1)[flat].reshape(shape[1:])
+        if direct:
+            new = object.__new__(type(flow))
+            new.__dict__.update(values)
+        else:
+            new = type(flow)(**values)
+        out.append(new)
     return tuple(out)
