@@ -69,6 +69,12 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
     p = np.asarray(power_w, dtype=float)
     dt = np.asarray(dt_s, dtype=float)
     if dt.ndim == 1 and p.ndim >= 1 and p.shape[-1] == dt.shape[0]:
+        lead = p.shape[:-1]
+        spread = [n > 1 and st == 0 for n, st in zip(lead, p.strides[:-1])]
+        if any(spread):  # a line broadcast along variants (a constant load): integrate its one row
+            core = p[tuple(0 if b else slice(None) for b in spread)]
+            kept = [1 if b else n for n, b in zip(lead, spread)]
+            return np.broadcast_to(np.reshape(core @ dt, kept), lead).copy()
         return p @ dt
     return np.sum(p * dt, axis=-1)
 

@@ -135,15 +135,16 @@ class Curve:
 
     def at(self, x_cells: tuple[NDArray[np.intp], F64]) -> F64:
         """The curve at points already located on its axis (cells and fractions from
-        :meth:`Map2D.locate_x` of a clipping map on the same axis; see :meth:`shares_axis`)."""
+        :meth:`Map2D.locate_x` of a map on the same axis, see :meth:`shares_axis`). Fractions outside
+        [0, 1] (a map that extrapolates) are clipped: the curve is held constant beyond its ends."""
         i, f = x_cells
+        f = np.minimum(np.maximum(f, 0.0), 1.0)
         y0 = self.y[i]
         return y0 + (self.y[i + 1] - y0) * f
 
     def shares_axis(self, m: "Map2D") -> bool:
-        """Whether :meth:`at` may take ``m``'s located points: the same axis, and a map that clips
-        (the curve is held constant beyond its ends, as a clipped map is)."""
-        return m.policy == "clip" and self.x.shape == m.x.shape and bool(np.array_equal(self.x, m.x))
+        """Whether :meth:`at` may take ``m``'s located points: the same axis."""
+        return self.x.shape == m.x.shape and bool(np.array_equal(self.x, m.x))
 
 
 # --------------------------------------------------------------------------------------------

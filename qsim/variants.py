@@ -23,8 +23,8 @@ a whole cycle. :func:`make_plan` therefore builds, for a sweep whose keys take f
 key changed) and composes each variant's leaves from the probes: a leaf changed by one key takes
 that key's probe value (exact); a numeric leaf changed by several keys is composed additively,
 ``leaf = ref + Σ_k (probe_k - ref)`` (exact for sums such as the test mass). Every variant's TOML
-dict is still validated against the schema (so invalid combinations are reported exactly as
-``load_vehicle`` would), and a sample of the variants (1 %, at least 16) is built from the file and
+dict is still checked against the schema (so invalid combinations are reported exactly as
+``load_vehicle`` would; the checks factorise over the file's sections, :meth:`Plan.invalid`), and a sample of the variants (1 %, at least 16) is built from the file and
 compared with the composed leaves; any difference beyond round-off switches the sweep to building
 every variant (``mode = "direct"``), which is also used for zipped and sampled sweeps, whose keys
 take as many values as there are variants.
@@ -601,14 +601,11 @@ class Plan:
         return group_vehicles(built, index), errors
 
     def _build_table(self, codes) -> tuple[list[Group], dict[int, str]]:
-        errors: dict[int, str] = {}
+        errors = self.invalid(codes)
         direct: list[int] = []
         ok: list[int] = []
         for r, code in enumerate(codes):
-            try:
-                validate(self.base, self.overrides(code))
-            except QsimError as exc:
-                errors[r] = exc.message
+            if r in errors:
                 continue
             if any(isinstance(self.probes[k].get(int(c)), str) for k, c in enumerate(code) if int(c) != self.ref[k]):
                 direct.append(r)  # a probe failed in the reference context: build this one from the file
@@ -622,6 +619,44 @@ class Plan:
             groups.extend(more)
             errors.update(errs)
         return groups, errors
+
+    def invalid(self, codes: NDArray[np.integer]) -> dict[int, str]:
+        """The schema errors of the variants ``codes`` (by row), exactly as validating each one's TOML
+        would give them, with one validation per distinct combination of each *section's* values.
+
+        Validation factorises over the vehicle file's sections: every schema check reads one section,
+        except the file-level ones (``schema.VehicleSpec._components``), which couple only the
+        sections in :data:`COUPLED_SECTIONS`; those are validated together. A variant is valid if
+        the reference variant (which built) with each section group's values of the variant put in is;
+        any other variant is validated whole, for its exact error. Keys outside a section
+        (``powertrain`` …) are validated per variant.
+        """
+        groups = section_groups(self.keys)
+        if groups is None:
+            rows = range(len(codes))
+        else:
+            bad = np.zeros(len(codes), dtype=bool)
+            for cols in groups:
+                sub = codes[:, cols]
+                combos, where = np.unique(sub, axis=0, return_inverse=True)
+                fails = np.zeros(len(combos), dtype=bool)
+                for m, combo in enumerate(combos):
+                    code = list(self.ref)
+                    for c, v in zip(cols, combo):
+                        code[c] = int(v)
+                    try:
+                        validate(self.base, self.overrides(code))
+                    except QsimError:
+                        fails[m] = True
+                bad |= fails[np.ravel(where)]
+            rows = np.flatnonzero(bad).tolist()
+        errors: dict[int, str] = {}
+        for r in rows:
+            try:
+                validate(self.base, self.overrides(codes[r]))
+            except QsimError as exc:
+                errors[r] = exc.message
+        return errors
 
     def _leaf_values(self, path: str, codes: NDArray[np.integer]) -> list[Any]:
         """Composed values of one leaf for the variants ``codes``."""
@@ -666,6 +701,26 @@ class Plan:
         for p in self.touched_by:
             out[p] = self._leaf_values(p, codes)[0]
         return out
+
+
+#: Sections of the vehicle file that a file-level schema check reads together
+#: (``schema.VehicleSpec._components``: the series hybrid's SOC thresholds lie inside the battery's
+#: window; ``chassis.mass_kg`` may be left out for a coast-down ``road_load.test_mass_kg``). Every
+#: other check reads one section (``tests/test_sweep_variants.py`` keeps this list honest).
+COUPLED_SECTIONS = (frozenset({"battery", "control"}), frozenset({"chassis", "road_load"}))
+
+
+def section_groups(keys: Sequence[str]) -> list[list[int]] | None:
+    """Key indices grouped by the vehicle-file section they lie in (coupled sections together), or
+    None when a key lies outside every section (a file-level key such as ``powertrain``)."""
+    by_section: dict[str, list[int]] = {}
+    for i, key in enumerate(keys):
+        head, dot, _ = key.partition(".")
+        if not dot:
+            return None
+        section = next((min(c) for c in COUPLED_SECTIONS if head in c), head)
+        by_section.setdefault(section, []).append(i)
+    return list(by_section.values())
 
 
 def _diff(ref: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:

@@ -213,8 +213,8 @@ def load_vehicle(name_or_path: str | Path | Vehicle, overrides: dict[str, Any] |
     if isinstance(name_or_path, Vehicle):
         if not overrides:
             return name_or_path
-        raw = copy.deepcopy(name_or_path.raw)
-        return build_vehicle(raw, name_or_path.source, overrides=overrides, digest=name_or_path.sha256)
+        # (build_vehicle copies the raw dict before it sets the overrides: the base is left as it is)
+        return build_vehicle(name_or_path.raw, name_or_path.source, overrides=overrides, digest=name_or_path.sha256)
     try:
         path = resolve(name_or_path, "vehicles")
     except QsimError as exc:

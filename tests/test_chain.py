@@ -288,3 +288,24 @@ def test_follow_mode_drives_at_the_limits(tmp_path):
     behind = achieved[1:] < prescribed[1:] - 1e-6
     use = np.maximum(m.mech_power_w / 25000.0, m.torque_nm / 150.0)[behind & flagged.flows.limits.missed]
     assert use.size > 0 and np.all(use <= 1 + 1e-9) and np.all(use > 0.97)
+
+
+def test_integrate_by_hand_for_full_and_broadcast_lines():
+    # Σ P·Δt per leading index, also where a line is broadcast along variants (a constant load),
+    # which is integrated once and spread (qsim.audit.integrate)
+    from qsim.audit import integrate
+
+    dt = np.array([1.0, 0.5, 2.0, 0.25])
+    row = np.array([10.0, -4.0, 3.0, 8.0])
+    by_hand = 10.0 * 1.0 - 4.0 * 0.5 + 3.0 * 2.0 + 8.0 * 0.25  # 16
+    assert integrate(row, dt) == pytest.approx(by_hand, rel=1e-15)
+    spread = np.broadcast_to(row, (3, 4))
+    got = integrate(spread, dt)
+    assert got.shape == (3,) and got.flags.writeable
+    np.testing.assert_allclose(got, by_hand, rtol=1e-15)
+    # broadcast along the middle (variant) axis only, different rows on the first
+    two = np.stack([row, 2.0 * row])[:, None, :]
+    mixed = np.broadcast_to(two, (2, 5, 4))
+    np.testing.assert_allclose(integrate(mixed, dt), [[by_hand] * 5, [2.0 * by_hand] * 5], rtol=1e-15)
+    full = np.arange(12.0).reshape(3, 4)
+    np.testing.assert_allclose(integrate(full, dt), [(full[i] * dt).sum() for i in range(3)], rtol=1e-15)

@@ -247,3 +247,24 @@ def test_neutral_coasting_and_launch_speed_keep_the_balance(tmp_path):
                       "udds")]:
         s = qsim.simulate(veh, cyc).summary()
         assert abs(s["balance_residual_j"]) <= 1e-9 * s["throughput_j"]
+
+
+@pytest.mark.parametrize("vehicle", ["midsize_conventional", "series_hev"])
+def test_engine_stage_with_speeds_located_once_equals_the_separate_lookups(vehicle):
+    # the bundled ADVISOR engines have their envelope on the fuel map's speed axis, so engine() locates
+    # each speed once; the result must equal the map and numpy.interp evaluated separately
+    p = qsim.load_vehicle(vehicle).engine
+    assert p._shared_speed_axis
+    rng = np.random.default_rng(3)
+    w = rng.uniform(0.0, 1.2 * p.max_speed_radps, (5, 300))
+    t = rng.uniform(-60.0, 200.0, w.shape)
+    idling = rng.random(w.shape) < 0.1
+    f = engine(p, t, w, idling, np.zeros(w.shape, dtype=bool))
+    t_max = np.interp(w, p.max_torque.x, p.max_torque.y) * p.torque_scale
+    np.testing.assert_allclose(f.max_torque_nm, t_max, rtol=1e-13, atol=1e-10)
+    fired = (t > 0.0) & ~idling
+    np.testing.assert_allclose(f.fuel_rate_gps[fired], fuel_rate(p, w, t)[fired], rtol=1e-13, atol=1e-13)
+    drag = np.interp(w, p.closed_throttle_torque.x, p.closed_throttle_torque.y) * p.torque_scale
+    np.testing.assert_allclose(drag_torque(p, w, p.fuel_map.locate_x(w)), drag, rtol=1e-13, atol=1e-10)
+    assert np.all(f.fuel_rate_gps[(t <= drag * (1 - 1e-9)) & ~idling] == 0.0)  # fuel cut at the drag torque
+    assert np.array_equal(f.over_torque, t > t_max * (1 + 1e-9))

@@ -159,3 +159,25 @@ def test_flat_efficiency_map_gives_electric_power_exactly():
     wq, tq = np.array([50.0, 700.0, 1100.0]), np.array([30.0, 250.0, -120.0])
     expected = np.where(tq > 0, tq * wq * (1 / eta - 1), -tq * wq * (1 - eta))
     np.testing.assert_allclose(m(wq, tq), expected, rtol=1e-12)
+
+
+def test_located_lookups_equal_the_direct_ones():
+    # Map2D.locate_x/at_x and Curve.at (the engine stage locates its speeds once for the fuel map and
+    # both envelope curves) against Map2D.__call__ and numpy.interp, inside and beyond the axes
+    x, y = np.linspace(50.0, 650.0, 13), np.linspace(-20.0, 180.0, 11)
+    m = Map2D(x, y, bilinear(x[:, None], y[None, :]) + np.sin(x)[:, None])
+    c = Curve(x, np.cos(x / 90.0) * 100.0)
+    rng = np.random.default_rng(7)
+    xq, yq = rng.uniform(0.0, 700.0, (5, 400)), rng.uniform(-40.0, 200.0, (5, 400))
+    cells = m.locate_x(xq)
+    np.testing.assert_allclose(m.at_x(cells, yq), m(xq, yq), rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(c.at(cells), np.interp(xq, x, c.y), rtol=1e-13, atol=1e-11)
+    assert c.at(cells).shape == xq.shape
+    # an extrapolating map's cells too: the curve is still held constant beyond its ends
+    cells = m.with_policy("extrapolate").locate_x(xq)
+    assert np.any(cells[1] > 1.0) and np.any(cells[1] < 0.0)
+    np.testing.assert_allclose(c.at(cells), np.interp(xq, x, c.y), rtol=1e-13, atol=1e-11)
+    # only a map on the same axis may lend its cells to a curve
+    assert c.shares_axis(m) and c.shares_axis(m.with_policy("extrapolate"))
+    assert not Curve(x + 1.0, c.y).shares_axis(m)
+    assert not Curve(x[:-1], c.y[:-1]).shares_axis(m)

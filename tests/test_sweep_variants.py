@@ -160,6 +160,55 @@ def test_invalid_variants_record_their_error_like_load_vehicle():
     assert any("soc_min" in e for e in errors.values()) and any("mass_kg" in e for e in errors.values())
 
 
+def _errors_like_load_vehicle(base, keys, values, codes):
+    plan = V.make_plan(base, keys, values, codes)
+    assert plan.mode == "table", plan.reason
+    groups, errors = plan.build(codes)
+    for r, code in enumerate(codes):
+        try:
+            qsim.load_vehicle(base, plan.overrides(code))
+            assert r not in errors, (r, errors.get(r))
+        except qsim.QsimError as exc:
+            assert errors.get(r) == exc.message, r  # the same message as a single run
+    assert sum(len(g.index) for g in groups) + len(errors) == len(codes)
+    return errors
+
+
+def test_schema_checks_that_couple_sections_are_validated_together():
+    # the series hybrid's thermostat thresholds must lie in the battery's SOC window: a file-level
+    # check across two sections (variants.COUPLED_SECTIONS), invalid only in some combinations
+    base = qsim.load_vehicle("series_hev")
+    keys = ("battery.soc_min", "control.thermostat.soc_low", "chassis.mass_kg")
+    # (the reference variant, the first, has the lowest soc_min and the highest soc_low: each section
+    # alone with the reference's other one is valid, so only a joint check finds the bad ones)
+    values = [[0.2, 0.3, 0.45, 0.48], [0.6, 0.35, 0.5], [1150.0 + 25.0 * k for k in range(12)]]  # (≤ 0.5 = PF soc_low)
+    codes = np.array([(i, j, k) for i in range(4) for j in range(3) for k in range(12)])
+    errors = _errors_like_load_vehicle(base, keys, values, codes)
+    assert errors and all("soc_low" in e for e in errors.values())
+    bad = {r for r, c in enumerate(codes) if values[0][c[0]] > values[1][c[1]]}
+    assert set(errors) == bad  # exactly the combinations with soc_low below soc_min
+    # a coast-down car may leave chassis.mass_kg out only with a road_load.test_mass_kg
+    base = qsim.load_vehicle("bolt_ev_coastdown")
+    keys = ("road_load.test_mass_kg", "chassis.cargo_mass_kg", "motor.peak_torque_nm")
+    values = [[1757.67, -1.0, 1800.0, 1850.0], [0.0, 50.0, 100.0, 150.0, 200.0], [300.0 + 10.0 * k for k in range(8)]]
+    codes = np.array([(i, j, k) for i in range(4) for j in range(5) for k in range(8)])
+    errors = _errors_like_load_vehicle(base, keys, values, codes)
+    assert set(errors) == {r for r, c in enumerate(codes) if c[0] == 1}
+
+
+def test_validation_factorises_over_sections_only_where_the_schema_allows():
+    assert V.section_groups(("chassis.mass_kg", "motor.peak_power_w", "road_load.drag_coefficient",
+                             "control.thermostat.soc_low", "battery.cells_parallel")) == [[0, 2], [1], [3, 4]]
+    assert V.section_groups(("chassis.mass_kg", "powertrain")) is None  # a file-level key: per variant
+    # every file-level check of the schema is one whose coupling COUPLED_SECTIONS lists; a new one
+    # must be added there (or the sweep's validation may miss an invalid combination)
+    from qsim import schema
+
+    decorators = schema.VehicleSpec.__pydantic_decorators__
+    assert set(decorators.model_validators) == {"_components"}
+    assert not decorators.field_validators
+
+
 def test_a_variant_failing_in_the_chain_does_not_stop_the_others(udds, monkeypatch):
     base = qsim.load_vehicle("compact_bev")
     g = V.group_vehicles([qsim.load_vehicle(base, {"chassis.mass_kg": m}) for m in (1400.0, 1500.0, 1600.0)],
