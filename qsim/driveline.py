@@ -39,11 +39,16 @@ class GearFlow:
     loss_w: F64
 
 
+def _direct(p: GearStageParams, ratio) -> bool:
+    """A stage that passes torque and speed through unchanged: ratio 1, efficiency 1, no loss map."""
+    return (p.loss_map is None and np.ndim(ratio) == 0 and ratio == 1.0 and np.ndim(p.efficiency) == 0
+            and p.efficiency == 1.0)
+
+
 def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed_out_radps: F64) -> GearFlow:
     """Input torque, speed and loss of a gear stage for the given output."""
     spinless = np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
-    if (spinless and p.loss_map is None and np.ndim(ratio) == 0 and ratio == 1.0 and np.ndim(p.efficiency) == 0
-            and p.efficiency == 1.0):
+    if spinless and _direct(p, ratio):
         # a direct drive (a BEV without a gearbox): input = output, no loss — what the general
         # formulas below give too, bit for bit, without their eight array passes
         return GearFlow(input_torque_nm=torque_out_nm, input_speed_radps=speed_out_radps,
@@ -69,6 +74,8 @@ def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limi
     Used only to size the regenerative share of braking; spin loss is neglected here (it only makes
     the machine see slightly less braking torque than its limit).
     """
+    if _direct(p, ratio):
+        return input_torque_limit_nm  # (what the formula below gives, without its passes)
     if p.loss_map is not None:
         return input_torque_limit_nm * ratio
     return np.where(input_torque_limit_nm < 0.0, input_torque_limit_nm * ratio / p.efficiency,

@@ -34,7 +34,8 @@ POLICIES = ("clip", "extrapolate", "raise")
 def _uniform_step(axis: F64) -> float | None:
     """The axis step if the axis is uniform (to 1e-9 relative), else None."""
     d = np.diff(axis)
-    return float(d[0]) if np.allclose(d, d[0], rtol=1e-9, atol=0.0) else None
+    # (written out: np.allclose costs ~50 µs, and a map is made for every vehicle built)
+    return float(d[0]) if bool(np.all(np.abs(d - d[0]) <= 1e-9 * np.abs(d[0]))) else None
 
 
 def _locate(axis: F64, q: F64, policy: str, name: str, source: str,

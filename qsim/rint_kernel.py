@@ -11,10 +11,13 @@ sweep of the trace:
     SOC_k     = SOC_{k-1} − c_k·I_k
 
 Within an interval the equation for ``I_k`` is again a fixed point, but its contraction factor is
-the SOC change of half an interval times dOCV/dSOC / OCV (≈ 1e-5 for a car pack), so two or three
-evaluations reach round-off; each interval stops when the error estimated from the last two changes
+the SOC change of half an interval times dOCV/dSOC / OCV (≈ 1e-5 for a car pack), so one to three
+evaluations reach round-off. The iteration starts from the Rint current at the previous interval's
+OCV and resistance (the SOC moves little in an interval), and each interval stops when its error
 is below ``tol`` of its current (1e-10 by default: the array solver's tolerance, which it applies
-relative to the largest current of the trajectory).
+relative to the largest current of the trajectory): after the first evaluation the error is bounded
+from the tables' slopes (the derivative of the Rint quadratic's root), after later ones it is
+estimated from the last two changes.
 
 Infeasible intervals (``OCV² < 4·R·P``, more power than the pack can give) follow the array solver
 exactly: the SOC the OCV is evaluated at carries the current ``2·P/OCV`` the iteration uses there,
@@ -23,8 +26,9 @@ the same numbers within the array solver's tolerance (``tests/test_battery_rint.
 
 Interpolation is ``numpy.interp``'s: linear between table points, clamped at the ends; the search
 starts from the previous interval's table segment. Variants (rows) are independent and solved one
-after the other. Measured: about 90 ns per interval and variant on the development machine (two
-evaluations on average), against some 300 ns for the array solver's six or seven passes.
+after the other. Measured: 40–55 ns per interval and variant on the development machine (64–74 ns
+before the first guess and the first-evaluation stop, in the same session), against some 300 ns for
+the array solver's six or seven passes.
 """
 
 from __future__ import annotations
@@ -60,10 +64,11 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
     current, relative to it; ``xs, ocv_t, ocv_s`` the OCV table (SOC, volts, slopes);
     ``xr, r_t, r_s`` the resistance table with the charge branch shifted by +2 in SOC.
 
-    Per interval the iteration starts from the current the previous interval's terminal voltage
-    would give (``P/V``); since it contracts geometrically, the error left after an evaluation is
-    estimated as ``d²/d_prev`` (the last two changes), and the row stops when that is below
-    ``tol`` of its current — two or three evaluations on a car pack.
+    Per interval the iteration starts from the Rint current at the previous interval's OCV and
+    resistance (or, where that pack cannot give the power, the current its terminal voltage would
+    give, ``P/V``); the error after the first evaluation is bounded as ``|∂I/∂I₀|·d`` from the
+    tables' slopes, after later ones estimated as ``d²/d_prev`` (the last two changes), and the
+    interval stops when that is below ``tol`` of its current — one to three evaluations on a car pack.
 
     ``ctl`` 0: ``power`` is the pack's terminal power (``par``, ``gen_out``, ``on_out``,
     ``events_out`` unused). ``ctl`` 1 (thermostat) or 2 (power follower): ``power`` is a series
@@ -84,6 +89,8 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
         kv = rows[j, 2]
         kr = rows[j, 3]
         v_prev = 0.0
+        o_prev = 0.0
+        r_prev = 0.0
         # controller state: charge flag, engine state, start time of that state, time, events
         q = i if par.shape[0] > 1 else 0
         flag = False
@@ -119,7 +126,13 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
             charging = p < 0.0
             c = rows[j, 1 if charging else 0] * dt[d_row, k]
             shift = 2.0 if charging else 0.0
-            cur = p / v_prev if v_prev > 0.0 else 0.0
+            # first guess: the previous interval's OCV and resistance at this power (the SOC moves
+            # little in one interval), else the current its terminal voltage would give
+            disc0 = o_prev * o_prev - 4.0 * r_prev * p
+            if disc0 > 0.0:
+                cur = 2.0 * p / (o_prev + np.sqrt(disc0))
+            else:
+                cur = p / v_prev if v_prev > 0.0 else 0.0
             d_old = -1.0  # no change measured yet
             o = 0.0
             r = 0.0
@@ -136,6 +149,14 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                 cur = new
                 if d * d <= tol * (1.0 + abs(new)) * d_old or d == 0.0:
                     break
+                if d_old < 0.0 and disc > 0.0:
+                    # after the first evaluation the contraction is not measured yet: bound it from the
+                    # tables' slopes, |∂I/∂I₀| ≤ ½c·|I|·(|OCV'| + |I|·|R'|)/√(OCV² − 4RP) (the Rint
+                    # quadratic differentiated; the slope of the located segment, which at a clamped
+                    # end overstates it), and stop if the error it implies is already below tol
+                    grow = 0.5 * c * abs(new) * (abs(ocv_s[a]) * kv + abs(new) * abs(r_s[ar]) * kr) / np.sqrt(disc)
+                    if grow * d <= tol * (1.0 + abs(new)):
+                        break
                 d_old = d
             s_iter -= c * cur
             infeasible = disc < 0.0
@@ -143,6 +164,8 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                 cur = o / (2.0 * r)
             s_rep -= c * cur
             v_prev = o - r * cur
+            o_prev = o
+            r_prev = r
             out[0, i, k] = o
             out[1, i, k] = r
             out[2, i, k] = cur

@@ -242,12 +242,22 @@ def validate_spec(raw: dict[str, Any], label: str) -> schema.VehicleSpec:
         raise _pydantic_error(exc, label) from None
 
 
+def copy_tree(value: Any) -> Any:
+    """A copy of a parsed TOML value: its tables and arrays copied, the leaves (numbers, strings,
+    booleans, dates: immutable) shared — what ``copy.deepcopy`` gives, several times faster."""
+    if isinstance(value, dict):
+        return {k: copy_tree(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [copy_tree(v) for v in value]
+    return value if isinstance(value, (str, int, float, bool, type(None))) else copy.deepcopy(value)
+
+
 def build_vehicle(raw: dict[str, Any], label: str, overrides: dict[str, Any] | None = None,
                   digest: str = "") -> Vehicle:
     """Validate a raw vehicle dict and build the stage parameters."""
-    raw = copy.deepcopy(raw)
+    raw = copy_tree(raw)
     for key, value in (overrides or {}).items():
-        set_dotted(raw, key, value)
+        set_dotted(raw, key, copy_tree(value))
     spec = validate_spec(raw, label)
     base = Path(label).parent if label else Path(".")
     try:

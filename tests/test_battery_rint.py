@@ -213,16 +213,25 @@ def step_loop(p: RintParams, power_w, dt_s, soc0):
     return np.array(soc), np.array(cur)
 
 
-def test_both_solvers_follow_the_per_step_definition():
+@pytest.mark.parametrize("trace", ["random", "smooth"])
+def test_both_solvers_follow_the_per_step_definition(trace):
+    # "smooth": a slowly varying power, where the compiled solver's first guess (the previous
+    # interval's OCV and resistance) is already close and it may stop after one evaluation
     p = steep_pack()
     rng = np.random.default_rng(5)
     n = 400
-    power = rng.uniform(-25e3, 40e3, n)
-    power[::37] = 150e3  # beyond OCV²/4R at low SOC: infeasible intervals, whose SOC follows OCV/2R
-    dt = rng.uniform(0.5, 2.0, n)
+    if trace == "random":
+        power = rng.uniform(-25e3, 40e3, n)
+        power[::37] = 150e3  # beyond OCV²/4R at low SOC: infeasible intervals, whose SOC follows OCV/2R
+        dt = rng.uniform(0.5, 2.0, n)
+    else:
+        power = 30e3 + 12e3 * np.sin(np.arange(n) / 40.0)
+        dt = np.ones(n)
     soc_ref, cur_ref = step_loop(p, power, dt, 0.9)
     b = rint(p, power, dt, 0.9, tol=1e-13)
-    assert b.over_power.any() and soc_ref.min() < 0.1  # both the infeasible branch and the steep end are used
+    assert soc_ref.min() < 0.1  # the steep end of the table is used
+    assert b.over_power.any()  # and the infeasible branch (the smooth trace drains the pack to it)
+    assert (~b.over_power).sum() > 300  # (mostly feasible intervals, where the early stop can apply)
     # the reference iterates each interval to a fixed point; both solvers converge to it within
     # their tolerance (1e-13 of the largest current), i.e. round-off over 400 intervals
     np.testing.assert_allclose(b.current_a, cur_ref, rtol=0, atol=1e-9)
