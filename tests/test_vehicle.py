@@ -143,3 +143,22 @@ def test_conventional_validation(tmp_path, changes, what):
     with pytest.raises(VehicleError) as exc:
         qsim.load_vehicle(path)
     assert what in exc.value.what and exc.value.file == str(path)
+
+
+def test_building_with_overrides_leaves_the_base_and_the_overrides_alone():
+    # vehicle.copy_tree replaces copy.deepcopy for the parsed TOML: a built variant shares no table
+    # or array with its base or with the caller's override values
+    import copy
+
+    from qsim.vehicle import copy_tree
+
+    base = qsim.load_vehicle("midsize_conventional")
+    before = copy.deepcopy(base.raw)
+    ratios = [3.2, 1.9, 1.3, 1.0, 0.8]
+    v = qsim.load_vehicle(base, {"gearbox.ratios": ratios, "chassis.mass_kg": 1400.0})
+    assert v.raw["gearbox"]["ratios"] == ratios and v.raw["chassis"]["mass_kg"] == 1400.0
+    v.raw["gearbox"]["ratios"].append(0.5)
+    v.raw["chassis"]["mass_kg"] = 1.0
+    assert ratios == [3.2, 1.9, 1.3, 1.0, 0.8] and base.raw == before
+    tree = copy_tree(base.raw)
+    assert tree == copy.deepcopy(base.raw) and tree is not base.raw and tree["gearbox"] is not base.raw["gearbox"]
