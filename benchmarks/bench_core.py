@@ -88,6 +88,11 @@ def cold_start(args: list[str], repeats: int) -> float:
     return statistics.median(times)
 
 
+TARGET_RUN_S = 1e-3  # issue 2 §9: one UDDS run in-process, battery-electric and conventional car
+TARGET_COLD_S = 0.6  # issue 2 §9: `qsim run` to a table or JSON from a cold start
+ISSUE_FASTSIM_S = {"zoe": 52e-3, "fusion": 16e-3}  # FASTSim 3.1.0 on this machine, as the issue quotes it
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycle", default="udds")
@@ -109,11 +114,25 @@ def main(argv=None) -> int:
         pm = f"{p * 1e3:10.2f}" if p else "         -"
         qcs = f"{qc * 1e3:12.3f}" if qc else "           -"
         print(f"{ours:24s} {q * 1e3:9.3f} {qcs}   {peer:16s} {pm} {ratio}")
+    if args.cycle == "udds":  # the targets of issue 2 (§9): one UDDS run in-process, default solver
+        # the machine's speed drifts (up to 2×): the issue measured FASTSim at about 52 ms (Zoe) and
+        # 16 ms (Fusion), so the target is also read as the ratio to FASTSim in this same run
+        for ours, peer in (("compact_bev", "zoe"), ("midsize_conventional", "fusion")):
+            q, p = med[(ours, "numpy")], med.get(peer)
+            line = f"target ≤ {TARGET_RUN_S * 1e3:.0f} ms, {ours}: {q * 1e3:.3f} ms, {'met' if q <= TARGET_RUN_S else 'NOT met'}"
+            if p:
+                need = ISSUE_FASTSIM_S[peer] / TARGET_RUN_S
+                line += (f"; as a ratio (FASTSim {peer} {ISSUE_FASTSIM_S[peer] * 1e3:.0f} ms when the target was set: "
+                         f"≥ {need:.0f}× needed) {p / q:.1f}×, {'met' if p / q >= need else 'NOT met'}")
+            print(line)
     print()
     print(f"`qsim run` cold start, wall time (median of {args.cold_repeats}):")
+    colds = []
     for fmt in ("table", "json"):
         t = cold_start(["run", "compact_bev", args.cycle, "--format", fmt], args.cold_repeats)
+        colds.append(t)
         print(f"  compact_bev {args.cycle} --format {fmt:5s}: {t:.3f} s")
+    print(f"  target ≤ {TARGET_COLD_S} s: {'met' if max(colds) <= TARGET_COLD_S else 'NOT met'}")
     base = cold_start(["--version"], args.cold_repeats)
     print(f"  (qsim --version: {base:.3f} s; python -c pass: "
           f"{statistics.median([_py_start() for _ in range(args.cold_repeats)]):.3f} s)")

@@ -53,6 +53,12 @@ CYCLE = "udds"
 SIZES = (1, 10, 100, 1_000, 10_000, 100_000)
 
 
+#: Targets of issue 5 (§5): end-to-end sweep throughput per core, and the 100 000-variant peak memory.
+TARGET_BEV = 5e6
+TARGET_SERIES = 1e6
+TARGET_PEAK_MB = 4000.0
+
+
 def grid_shape(n: int) -> tuple[int, int]:
     """Mass values × motor sizes with a product of exactly ``n`` (as square as possible)."""
     a = int(math.isqrt(n))
@@ -209,6 +215,11 @@ def main(argv=None) -> int:
         ratio = f"  {s['per_core'] / fs_core:8.0f}" if fs_core else ""
         print(f"{n:>7} {s['wall_s']:12.3f} {s['per_core'] / 1e6:7.3f} ({s['per_cpu_s'] / 1e6:6.3f}) "
               f"{c['vehicle_s_per_s'] / 1e6:7.3f} ({c['per_cpu_s'] / 1e6:6.3f}) {s['plan']:>6} {c['solver']:>8}{ratio}")
+    best_bev = max(v["sweep"]["per_core"] for v in report["sizes"].values())
+    best_chain = max(v["chain"]["vehicle_s_per_s"] for v in report["sizes"].values())
+    print(f"target ≥ {TARGET_BEV / 1e6:.0f} M vehicle-s/s per core (battery-electric sweep, end to end): "
+          f"best {best_bev / 1e6:.2f} M, {'met' if best_bev >= TARGET_BEV else 'NOT met'} "
+          f"(array passes alone: best {best_chain / 1e6:.2f} M)")
     z = time_sweep(1000, a.repeats, mode="zip")
     report["zip_1000"] = z
     print(f"\nzip (each variant built from the file), N = 1000: {z['per_core'] / 1e6:.3f} M vehicle-s/s per core")
@@ -227,11 +238,15 @@ def main(argv=None) -> int:
         report["series_hev"][n] = {"sweep": s, "chain": c}
         print(f"{n:>7} {s['wall_s']:12.3f} {s['per_core'] / 1e6:7.3f} ({s['per_cpu_s'] / 1e6:6.3f}) "
               f"{c['vehicle_s_per_s'] / 1e6:7.3f} ({c['per_cpu_s'] / 1e6:6.3f}) {s['plan']:>6} {c['solver']:>8}")
+    best_series = max(v["sweep"]["per_core"] for v in report["series_hev"].values())
+    print(f"target ≥ {TARGET_SERIES / 1e6:.0f} M vehicle-s/s per core (series hybrid, thermostat, end to end): "
+          f"best {best_series / 1e6:.2f} M, {'met' if best_series >= TARGET_SERIES else 'NOT met'}")
     if not a.quick:
         m = memory_100k()
         report["memory_100k"] = m
         print(f"\n100 000-variant sweep in a fresh process: peak RSS {m['self_maxrss_mb']:.0f} MB, "
-              f"wall {m['wall_s']:.1f} s ({m['vehicle_s_per_s'] / 1e6:.3f} M vehicle-s/s)")
+              f"wall {m['wall_s']:.1f} s ({m['vehicle_s_per_s'] / 1e6:.3f} M vehicle-s/s); target ≤ "
+              f"{TARGET_PEAK_MB / 1000:.0f} GB: {'met' if m['self_maxrss_mb'] <= TARGET_PEAK_MB else 'NOT met'}")
     if fs1:
         report["fastsim"] = {"1": fs1, "2": fs2}
         print(f"\nFASTSim {fs1['fastsim_version']} (zoe, {fs1['n_variants']} variants, no history): "
