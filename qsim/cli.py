@@ -76,6 +76,8 @@ def cli() -> None:
     thermostat and power follower run). auto (default): the array solver, except in sweeps of 4
     million variant-intervals or more (a series hybrid's: 0.5 million) when numba is installed
     (pip install 'qsim[fast]'), which take the compiled one; numba or numpy: always that one.
+    QSIM_MALLOC=system keeps glibc's default heap settings (qsim otherwise keeps freed array memory
+    for reuse, see the README's Speed section).
 
     \b
     Example:
