@@ -103,9 +103,11 @@ def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray
     rate = np.where(cut, 0.0, rate)
     if band.any():  # (a small share of the intervals: evaluate the map there only)
         at = np.flatnonzero(np.broadcast_to(band, rate.shape))  # (an index gather: cheaper than masks)
-        w, t, t_drag, scale = (x.reshape(-1)[at] if np.shape(x) == rate.shape
-                               else np.broadcast_to(x, rate.shape).reshape(-1)[at] if np.ndim(x) else x
-                               for x in (speed, torque, drag, p.torque_scale))
+
+        def there(x):
+            return np.broadcast_to(x, rate.shape).reshape(-1)[at] if np.ndim(x) else x
+
+        w, t, t_drag, scale = (there(x) for x in (speed, torque, drag, p.torque_scale))
         shared = fuel_rate(p, w, np.zeros_like(w), scale) * (t - t_drag) / -t_drag
         flat = rate.reshape(-1)  # (rate is a fresh array here: np.where above)
         flat[at] = np.minimum(flat[at], shared)
