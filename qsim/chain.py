@@ -97,12 +97,18 @@ def candidates(veh: Vehicle, iv: Intervals, axis: bool = True):
     ``axis=False`` (one gear only): the same parameters without that axis, so the flows come out
     in the operating points' shape and no gear has to be picked.
     """
-    shape = (veh.gear_ratios.size,) + (1,) * np.ndim(iv.speed_mps) if axis else ()
-    ratio = veh.gear_ratios.reshape(shape)
-    road = replace(veh.road, rotating_mass_kg=np.reshape(veh.road.rotating_mass_kg, shape))
-    eff = veh.gearbox.efficiency
-    gearbox = replace(veh.gearbox, efficiency=np.reshape(eff, shape)) if np.ndim(eff) else veh.gearbox
-    return ratio, road, gearbox
+    nd = np.ndim(iv.speed_mps) if axis else -1
+    # remembered on the vehicle (immutable) per layout: the same for every run of it
+    memo = veh.__dict__.setdefault("_candidates", {})
+    got = memo.get(nd)
+    if got is None:
+        shape = (veh.gear_ratios.size,) + (1,) * nd if axis else ()
+        ratio = veh.gear_ratios.reshape(shape)
+        road = replace(veh.road, rotating_mass_kg=np.reshape(veh.road.rotating_mass_kg, shape))
+        eff = veh.gearbox.efficiency
+        gearbox = replace(veh.gearbox, efficiency=np.reshape(eff, shape)) if np.ndim(eff) else veh.gearbox
+        got = memo[nd] = (ratio, road, gearbox)
+    return got
 
 
 def _road_and_wheel(veh: Vehicle, road, iv: Intervals) -> tuple[RoadLoad, WheelFlow]:
