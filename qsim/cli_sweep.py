@@ -65,6 +65,17 @@ def _rate(x: float) -> str:
     return f"{x:,.0f}"
 
 
+def rate_text(done: float, elapsed_s: float | None, duration_s: float) -> str:
+    """The progress bar's rate: variants done per second since the bar started, and the vehicle-
+    seconds that makes (``duration_s`` per variant: the cycles' total duration). The average since
+    the start, not rich's windowed speed, which a process pool's results arriving in bursts inflated
+    several-fold above the sweep's own figure."""
+    if not done or not elapsed_s:
+        return ""
+    speed = done / elapsed_s
+    return f"{speed:,.0f} variants/s · {_rate(speed * duration_s)} veh-s/s"
+
+
 def _progress(quiet: bool, label: str, duration_s: float):
     """A rich progress bar (variants done, rate in variants/s and vehicle-s/s, ETA) on stderr."""
     if quiet:
@@ -76,11 +87,7 @@ def _progress(quiet: bool, label: str, duration_s: float):
 
     class Rate(ProgressColumn):
         def render(self, task):
-            speed = task.finished_speed or task.speed
-            if not speed:
-                return Text("", style="progress.data.speed")
-            return Text(f"{speed:,.0f} variants/s · {_rate(speed * duration_s)} veh-s/s",
-                        style="progress.data.speed")
+            return Text(rate_text(task.completed, task.elapsed, duration_s), style="progress.data.speed")
 
     bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), Rate(),
                    TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(),

@@ -315,6 +315,14 @@ def test_cli_progress_bar_and_closing_line(cli, tmp_path):
     assert res.stdout == ""  # stdout stays clean for pipes
 
 
+def test_progress_rate_is_the_average_since_the_start():
+    # 300 variants of a 1369 s cycle in 2 s: 150 variants/s and 150 × 1369 = 205 350 vehicle-s/s
+    from qsim.cli_sweep import rate_text
+
+    assert rate_text(300, 2.0, 1369.0) == "150 variants/s · 205.3 k veh-s/s"
+    assert rate_text(0, 2.0, 1369.0) == "" and rate_text(5, None, 1369.0) == ""  # nothing to show yet
+
+
 @pytest.mark.parametrize("args, message", [
     (["--set", "motor.model=mapp"], "'mapp' is not one of"),  # a literal of the schema
     (["--set", "chassis=1,2"], "chassis must be a table"),  # a value where a table belongs
