@@ -24,15 +24,15 @@ key changed) and composes each variant's leaves from the probes: a leaf changed 
 that key's probe value (exact); a numeric leaf changed by several keys is composed additively,
 ``leaf = ref + Σ_k (probe_k - ref)`` (exact for sums such as the test mass). Every variant's TOML
 dict is still checked against the schema (so invalid combinations are reported exactly as
-``load_vehicle`` would; the checks factorise over the file's sections, :meth:`Plan.invalid`), and a sample of the variants (1 %, at least 16) is built from the file and
-compared with the composed leaves; any difference beyond round-off switches the sweep to building
+``load_vehicle`` would; the checks factorise over the file's sections, :meth:`Plan.invalid`), and
+a sample of the variants (1 %, at least 16) is built from the file and compared with the composed
+leaves; any difference beyond round-off switches the sweep to building
 every variant (``mode = "direct"``), which is also used for zipped and sampled sweeps, whose keys
 take as many values as there are variants.
 """
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -45,7 +45,7 @@ from .audit import GROUPS, SINKS, SOURCES, Audit, audit, integrate
 from .chain import Flows, evaluate
 from .cycle import Cycle, Intervals, discretise
 from .errors import QsimError
-from .vehicle import Vehicle, load_vehicle, set_dotted, validate_spec
+from .vehicle import Vehicle, copy_tree, load_vehicle, set_dotted, validate_spec
 
 F64 = NDArray[np.float64]
 
@@ -544,7 +544,7 @@ def overrides_raw(raw: dict[str, Any], overrides: dict[str, Any]) -> dict[str, A
             node[part] = nxt
             node = nxt
     for key, value in overrides.items():
-        set_dotted(out, key, copy.deepcopy(value) if isinstance(value, (list, dict)) else value)
+        set_dotted(out, key, copy_tree(value))
     return out
 
 
