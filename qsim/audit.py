@@ -66,6 +66,9 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
     one pass over the data instead of a product array and its sum (≈ 5× faster on a cycle); the
     sum is ordered differently from ``np.sum(P·Δt)``, which changes results by round-off only.
     """
+    if (type(power_w) is np.ndarray and power_w.ndim == 1 and power_w.dtype == np.float64
+            and type(dt_s) is np.ndarray and dt_s.shape == power_w.shape):  # one run's line
+        return power_w @ dt_s
     p = np.asarray(power_w, dtype=float)
     dt = np.asarray(dt_s, dtype=float)
     if dt.ndim == 1 and p.ndim >= 1 and p.shape[-1] == dt.shape[0]:
@@ -79,11 +82,20 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
     return np.sum(p * dt, axis=-1)
 
 
+def _total(energy: dict[str, float | F64], lines: tuple[str, ...]) -> float | F64:
+    """The sum of those ``lines`` present in ``energy``, in the order given."""
+    total = 0.0
+    for k in lines:
+        if k in energy:
+            total = total + energy[k]
+    return total
+
+
 def audit(power_w: dict[str, F64], dt_s: F64) -> Audit:
     """Integrate each line and close the balance."""
     energy = {k: integrate(v, dt_s) for k, v in power_w.items()}
-    sources = sum(energy.get(k, 0.0) for k in SOURCES)
-    sinks = sum(energy.get(k, 0.0) for k in SINKS)
+    sources = _total(energy, SOURCES)
+    sinks = _total(energy, SINKS)
     stored = power_w.get("battery_stored")
     if stored is not None:
         throughput = energy.get("fuel", 0.0) + integrate(np.abs(stored), dt_s)

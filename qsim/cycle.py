@@ -14,6 +14,7 @@ energy audit is exact for any time step.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 from dataclasses import dataclass, field, replace
@@ -53,9 +54,9 @@ class Cycle:
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
 
-    @property
+    @functools.cached_property
     def distance_m(self) -> float:
-        """Trapezoid integral of the speed trace."""
+        """Trapezoid integral of the speed trace (computed once: a cycle is immutable)."""
         return float(np.sum(0.5 * (self.speed_mps[1:] + self.speed_mps[:-1]) * np.diff(self.time_s)))
 
     def stats(self) -> dict[str, float | int | str]:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from . import __version__
 from .audit import GROUPS, SINKS, Audit, integrate
 from .chain import Flows
 from .cycle import Cycle
@@ -15,6 +16,18 @@ from .vehicle import Vehicle
 
 def _f(x) -> float:
     return float(np.asarray(x))
+
+
+def _groups(losses: dict[str, float]) -> dict[str, float]:
+    """The loss lines summed by group (:data:`qsim.audit.GROUPS`); a group the powertrain lacks is 0."""
+    out = {}
+    for g, ks in GROUPS.items():
+        total = 0.0
+        for k in ks:
+            if k in losses:
+                total += losses[k]
+        out[g] = total
+    return out
 
 
 @dataclass(frozen=True)
@@ -31,12 +44,10 @@ class Result:
     def losses(self) -> dict[str, float]:
         """Loss (sink) lines in J, in cascade order; lines the powertrain does not have are omitted."""
         e = self.audit.energy_j
-        return {k: _f(e[k]) for k in SINKS if k in e}
+        return {k: float(e[k]) for k in SINKS if k in e}
 
     def summary(self) -> dict[str, Any]:
         """The run's totals (the same content as ``qsim run --format json``)."""
-        from . import __version__
-
         fl, e, veh = self.flows, self.audit.energy_j, self.vehicle
         iv = fl.intervals
         distance = self.cycle.distance_m
@@ -60,14 +71,18 @@ class Result:
             regen_j = _f(integrate(np.maximum(-fl.motor.mech_power_w, 0.0), iv.dt_s))
         lim = fl.limits
         missed = lim.missed
-        miss_s = _f(integrate(missed, iv.dt_s))
-        shortfall = lim.shortfall_w
-        worst = int(np.argmax(shortfall)) if missed.any() else -1
-        losses = self.losses()
+        any_missed = bool(missed.any())
+        miss_s, n_missed, worst_w, worst = 0.0, 0, 0.0, -1
         limiting = None
-        if missed.any():
+        if any_missed:
+            miss_s = _f(integrate(missed, iv.dt_s))
+            n_missed = int(np.count_nonzero(missed))
+            shortfall = lim.shortfall_w
+            worst = int(np.argmax(shortfall))
+            worst_w = _f(shortfall[worst])
             counts = {n: int(np.count_nonzero(lim.limiting == i)) for i, n in enumerate(lim.names)}
             limiting = max(counts, key=counts.get)
+        losses = self.losses()
         out: dict[str, Any] = {
             "qsim_version": __version__,
             "vehicle": veh.name,
@@ -93,13 +108,13 @@ class Result:
             "regen_j": regen_j,
             "traction_j": _f(integrate(np.maximum(fl.wheel.power_w, 0.0), iv.dt_s)),
             "losses_j": losses,
-            "loss_groups_j": {g: sum(losses.get(k, 0.0) for k in ks) for g, ks in GROUPS.items()},
+            "loss_groups_j": _groups(losses),
             "sources_j": {k: _f(e[k]) for k in ("fuel", "battery_stored", "unserved") if k in e},
             "balance_residual_j": _f(self.audit.residual_j),
             "throughput_j": _f(self.audit.throughput_j),
             "trace_miss_s": miss_s,
-            "trace_miss_intervals": int(np.count_nonzero(missed)),
-            "trace_miss_worst_shortfall_w": _f(shortfall[worst]) if worst >= 0 else 0.0,
+            "trace_miss_intervals": n_missed,
+            "trace_miss_worst_shortfall_w": worst_w,
             "trace_miss_worst_time_s": _f(iv.time_s[worst]) if worst >= 0 else None,
             "trace_miss_limit": limiting,
             "trace_miss_mode": self.options.get("trace_miss", "flag"),
