@@ -71,6 +71,8 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
         return power_w @ dt_s
     p = np.asarray(power_w, dtype=float)
     dt = np.asarray(dt_s, dtype=float)
+    if dt.ndim == 2 and dt.shape[0] == 1 and p.ndim >= 2:  # stacked variants on one time grid, (1, T)
+        dt = dt[0]
     if dt.ndim == 1 and p.ndim >= 1 and p.shape[-1] == dt.shape[0]:
         lead = p.shape[:-1]
         spread = [n > 1 and st == 0 for n, st in zip(lead, p.strides[:-1])]

@@ -96,9 +96,9 @@ class Intervals:
 def discretise(cycle: Cycle) -> Intervals:
     """Average operating point of each interval (see the module docstring)."""
     t, v = cycle.time_s, cycle.speed_mps
-    dt = np.diff(t)
+    dt = t[1:] - t[:-1]  # (np.diff, without its fixed overhead)
     v_mean = 0.5 * (v[1:] + v[:-1])
-    accel = np.diff(v) / dt
+    accel = (v[1:] - v[:-1]) / dt
     if cycle.elevation_m is not None:
         grade_rad = _grade_from_elevation(cycle.elevation_m, v_mean * dt)
     elif cycle.grade is not None:

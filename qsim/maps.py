@@ -89,6 +89,11 @@ class Map2D:
         object.__setattr__(self, "_x_step", _uniform_step(self.x))
         object.__setattr__(self, "_y_step", _uniform_step(self.y))
         object.__setattr__(self, "_flat", np.ascontiguousarray(self.z).ravel())
+        # the steps along the second axis, z[i, j+1] − z[i, j], in the same flat layout (the last
+        # column, never a cell's left edge, is 0): the lookup gathers them instead of subtracting
+        dz = np.zeros_like(self.z, dtype=float)
+        dz[:, :-1] = self.z[:, 1:] - self.z[:, :-1]
+        object.__setattr__(self, "_dflat", dz.ravel())
 
     def __call__(self, xq: ArrayLike, yq: ArrayLike) -> F64:
         """Bilinear interpolation at the query points (broadcast together)."""
@@ -96,25 +101,25 @@ class Map2D:
         i, fx = _locate(self.x, xq, self.policy, self.x_name, self.source, self._x_step)
         return self.at_x((i, fx), yq)
 
-    def locate_x(self, xq: ArrayLike) -> tuple[NDArray[np.intp], F64]:
-        """The cells and fractions of ``xq`` on the first axis, for :meth:`at_x` (and for
-        :meth:`Curve.at` of curves on the same axis: located once, looked up several times)."""
-        return _locate(self.x, np.asarray(xq, dtype=float), self.policy, self.x_name, self.source, self._x_step)
+    def locate_x(self, xq: ArrayLike) -> tuple[NDArray[np.intp], F64, bool]:
+        """The cells and fractions of ``xq`` on the first axis, and whether the fractions are within
+        [0, 1] (not an extrapolating map), for :meth:`at_x` (and for :meth:`Curve.at` of curves on
+        the same axis: located once, looked up several times)."""
+        i, f = _locate(self.x, np.asarray(xq, dtype=float), self.policy, self.x_name, self.source, self._x_step)
+        return i, f, self.policy != "extrapolate"
 
-    def at_x(self, x_cells: tuple[NDArray[np.intp], F64], yq: ArrayLike) -> F64:
+    def at_x(self, x_cells: tuple, yq: ArrayLike) -> F64:
         """Bilinear interpolation with the first axis already located (:meth:`locate_x`)."""
-        i, fx = x_cells
+        i, fx = x_cells[0], x_cells[1]
         yq = np.asarray(yq, dtype=float)
         j, fy = _locate(self.y, yq, self.policy, self.y_name, self.source, self._y_step)
         ny = self.y.size
-        flat = self._flat
+        flat, dflat = self._flat, self._dflat
         base = i * ny + j
-        z00 = flat[base]
-        z01 = flat[base + 1]
-        z10 = flat[base + ny]
-        z11 = flat[base + ny + 1]
-        a = z00 + (z01 - z00) * fy
-        b = z10 + (z11 - z10) * fy
+        up = base + ny
+        # z00 + (z01 − z00)·fy with the step z01 − z00 gathered (the same number, one pass fewer)
+        a = flat[base] + dflat[base] * fy
+        b = flat[up] + dflat[up] * fy
         return a + (b - a) * fx
 
     def with_policy(self, policy: str) -> "Map2D":
@@ -131,17 +136,21 @@ class Curve:
     y_name: str = "value"
     source: str = ""
 
+    def __post_init__(self) -> None:
+        # the steps y[k+1] − y[k] (for :meth:`at`; a last 0 where a one-point curve has none)
+        object.__setattr__(self, "_dy", np.append(np.diff(np.asarray(self.y, dtype=float)), 0.0))
+
     def __call__(self, xq: ArrayLike) -> F64:
         return np.interp(xq, self.x, self.y)
 
-    def at(self, x_cells: tuple[NDArray[np.intp], F64]) -> F64:
+    def at(self, x_cells: tuple) -> F64:
         """The curve at points already located on its axis (cells and fractions from
         :meth:`Map2D.locate_x` of a map on the same axis, see :meth:`shares_axis`). Fractions outside
         [0, 1] (a map that extrapolates) are clipped: the curve is held constant beyond its ends."""
-        i, f = x_cells
-        f = np.minimum(np.maximum(f, 0.0), 1.0)
-        y0 = self.y[i]
-        return y0 + (self.y[i + 1] - y0) * f
+        i, f = x_cells[0], x_cells[1]
+        if len(x_cells) < 3 or not x_cells[2]:
+            f = np.minimum(np.maximum(f, 0.0), 1.0)
+        return self.y[i] + self._dy[i] * f
 
     def shares_axis(self, m: "Map2D") -> bool:
         """Whether :meth:`at` may take ``m``'s located points: the same axis."""

@@ -70,15 +70,19 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
     v = speed_mps
     v_air = v + wind_mps
     moving = v > 0.0
+    # a level road (most cycles): cos θ = 1 and sin θ = 0 exactly, so the trigonometry is skipped
+    level = not np.any(grade_rad)
+    cos_g = 1.0 if level else np.cos(grade_rad)
+    sin_g = grade_rad if level else np.sin(grade_rad)
     if p.model == "coastdown":
         aero = p.coastdown_c_ns2pm2 * v_air * np.abs(v_air)
         # A + B·v is measured on the level; it scales with the tyres' normal load (cos θ)
-        rolling = np.where(moving, (p.coastdown_a_n + p.coastdown_b_nspm * v) * np.cos(grade_rad), 0.0)
+        rolling = np.where(moving, (p.coastdown_a_n + p.coastdown_b_nspm * v) * cos_g, 0.0)
     else:
         aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * v_air * np.abs(v_air)
-        rolling = np.where(moving, p.mass_kg * p.gravity_mps2 * np.cos(grade_rad)
+        rolling = np.where(moving, p.mass_kg * p.gravity_mps2 * cos_g
                            * (p.rolling_coefficient + p.rolling_coefficient_spm * v), 0.0)
-    grade = p.mass_kg * p.gravity_mps2 * np.sin(grade_rad)
+    grade = p.mass_kg * p.gravity_mps2 * sin_g
     inertia = (p.mass_kg + p.rotating_mass_kg) * accel_mps2
     total = aero + rolling + grade + inertia
     if p.fixed_rotating_mass_kg is None:
