@@ -129,7 +129,8 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
     gear_ratio, road, gearbox = candidates(veh, iv, axis=several)
     rl, wh = _road_and_wheel(veh, road, iv)
     w_motor = wh.speed_radps * veh.final_drive_ratio * gear_ratio
-    t_max, t_min = motor_stage.torque_limits(m, w_motor)
+    cells = motor_stage.locate(m, w_motor)  # (also the speeds gb.input_speed_radps has: the same products)
+    t_max, t_min = motor_stage.torque_limits(m, w_motor, cells)
     # regeneration is limited by the machine, the brake settings and the battery's charge power
     # (plus what the accessories take from the bus; machine losses neglected, which is conservative)
     p_charge = veh.battery.max_charge_power_w + veh.accessories.electrical_power_w
@@ -140,7 +141,7 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
     br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)
     fd = gear_stage(veh.final_drive, veh.final_drive_ratio, br.drive_torque_nm, wh.speed_radps)
     gb = gear_stage(gearbox, gear_ratio, fd.input_torque_nm, fd.input_speed_radps)
-    mf = motor_stage.motor(m, gb.input_torque_nm, gb.input_speed_radps, limits=(t_max, t_min))
+    mf = motor_stage.motor(m, gb.input_torque_nm, gb.input_speed_radps, limits=(t_max, t_min), cells=cells)
 
     if several:
         shape = _full_shape(veh, mf.elec_power_w, rl.total_force_n)

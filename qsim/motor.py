@@ -54,6 +54,14 @@ class MotorParams:
     supply_voltage_v: float = np.inf
     controller_efficiency: float = 1.0
 
+    def __post_init__(self) -> None:
+        # a map machine whose envelope curves share the loss map's speed axis (the bundled ones do):
+        # speeds located once serve all three lookups (:func:`locate`)
+        shared = (self.model == "map" and self.loss_map is not None and self.max_torque is not None
+                  and self.min_torque is not None and self.max_torque.shares_axis(self.loss_map)
+                  and self.min_torque.shares_axis(self.loss_map))
+        object.__setattr__(self, "_shared_speed_axis", shared)
+
 
 @dataclass(frozen=True)
 class MotorFlow:
@@ -69,8 +77,16 @@ class MotorFlow:
     over_speed: NDArray[np.bool_]
 
 
-def torque_limits(p: MotorParams, speed_radps: F64) -> tuple[F64, F64]:
-    """Motoring and generating torque limits at the given speeds (power limits included)."""
+def locate(p: MotorParams, speed_radps: F64):
+    """The speeds (≥ 0, as the chain's are) located on the loss map's speed axis, for
+    :func:`torque_limits` and :func:`motor` at those speeds, when the envelope curves share the map's
+    axis; otherwise ``None`` (each lookup then locates its own)."""
+    return p.loss_map.locate_x(speed_radps) if p._shared_speed_axis else None
+
+
+def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F64]:
+    """Motoring and generating torque limits at the given speeds (power limits included);
+    ``cells``: those speeds located (:func:`locate`)."""
     w = np.abs(speed_radps)
     if p.model == "dc":
         k, r = p.k_nm_per_a, p.resistance_ohm
@@ -78,6 +94,9 @@ def torque_limits(p: MotorParams, speed_radps: F64) -> tuple[F64, F64]:
         i_max = np.minimum(p.max_current_a, np.maximum(i_volt, 0.0))
         t_max = k * (i_max - p.no_load_current_a)
         t_min = -k * p.max_current_a * np.ones_like(w)
+    elif cells is not None:
+        t_max = p.max_torque.at(cells) * p.torque_scale
+        t_min = p.min_torque.at(cells) * p.torque_scale
     else:
         t_max = p.max_torque(w) * p.torque_scale
         t_min = p.min_torque(w) * p.torque_scale
@@ -87,14 +106,17 @@ def torque_limits(p: MotorParams, speed_radps: F64) -> tuple[F64, F64]:
     return t_max, t_min
 
 
-def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64) -> F64:
-    """Loss power of the machine (and its inverter) at the operating points."""
+def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> F64:
+    """Loss power of the machine (and its inverter) at the operating points (``cells``: the speeds
+    located, :func:`locate`)."""
     if p.model == "map":
         s = p.torque_scale
         # a machine at rest with no torque is inactive: the map's (0, 0) point is interpolated from
         # its neighbours (see efficiency_to_loss) and would otherwise dissipate power while parked
         active = (torque_nm != 0.0) | (speed_radps != 0.0)
-        return np.where(active, s * p.loss_map(speed_radps, torque_nm / s), 0.0)
+        t = torque_nm / s
+        loss = p.loss_map(speed_radps, t) if cells is None else p.loss_map.at_x(cells, t)
+        return np.where(active, s * loss, 0.0)
     if p.model == "loss_model":
         w = speed_radps
         active = (torque_nm != 0.0) | (w != 0.0)
@@ -112,13 +134,14 @@ def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64) -> F64:
 
 
 def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
-          limits: tuple[F64, F64] | None = None) -> MotorFlow:
+          limits: tuple[F64, F64] | None = None, cells=None) -> MotorFlow:
     """Electric power, loss and envelope checks at the demanded shaft torque and speed.
 
-    ``limits`` are the torque limits at ``speed_radps`` if the caller has them already.
+    ``limits`` are the torque limits at ``speed_radps`` if the caller has them already; ``cells``
+    those speeds located on the loss map (:func:`locate`).
     """
-    t_max, t_min = torque_limits(p, speed_radps) if limits is None else limits
-    loss = loss_power(p, speed_radps, torque_nm)
+    t_max, t_min = torque_limits(p, speed_radps, cells) if limits is None else limits
+    loss = loss_power(p, speed_radps, torque_nm, cells)
     mech = torque_nm * speed_radps
     tol = 1e-9
     return MotorFlow(
