@@ -34,8 +34,13 @@ class AccessoryFlow:
 
 def electric(p: AccessoryParams, like: F64) -> AccessoryFlow:
     """Bus-fed accessories (electric powertrains)."""
-    load = np.broadcast_to(np.asarray(p.electrical_power_w + p.mechanical_power_w, dtype=float), np.shape(like))
-    zero = np.zeros(np.shape(like))
+    value = p.electrical_power_w + p.mechanical_power_w
+    shape = np.shape(like)
+    if np.ndim(value) == 0 and len(shape) == 1:  # one run (np.full: a fraction of np.broadcast_to's fixed cost)
+        load = np.full(shape, float(value))
+    else:
+        load = np.broadcast_to(np.asarray(value, dtype=float), shape)
+    zero = np.zeros(shape)
     return AccessoryFlow(load_w=load, alternator_loss_w=zero, shaft_power_w=zero, bus_power_w=load)
 
 

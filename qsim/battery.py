@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels
+from .feasibility import exceeds
 
 F64 = NDArray[np.float64]
 #: Passes the array solver may take. A car pack converges in 6–7; a pack small for its demand
@@ -207,9 +208,9 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
         internal_loss_w=internal, coulombic_loss_w=coulombic, stored_power_w=stored,
         unserved_w=np.where(infeasible, power_w - terminal, 0.0),
         over_power=infeasible | (power_w > p.max_discharge_power_w) | (-power_w > p.max_charge_power_w),
-        over_current=np.abs(current) > p.max_current_a,
+        over_current=exceeds(current, p.max_current_a, magnitude=True),
         soc_out_of_window=(soc_end < p.soc_min - 1e-12) | (soc_end > p.soc_max + 1e-12),
-        voltage_out_of_range=(v_term < ns * p.min_cell_voltage_v) | (v_term > ns * p.max_cell_voltage_v),
+        voltage_out_of_range=(v_term < ns * p.min_cell_voltage_v) | exceeds(v_term, ns * p.max_cell_voltage_v),
     )
 
 

@@ -148,14 +148,16 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
         infeasible = mf.over_torque | mf.over_power | mf.over_speed | wh.over_adhesion
         idx = gearbox_stage.choose(veh, iv, cost=mf.elec_power_w, infeasible=infeasible, shape=shape)
         rl, wh, br, fd, gb, mf = take((rl, wh, br, fd, gb, mf), idx, shape)
+        gear = idx + 1
     else:
-        idx = np.zeros(np.broadcast_shapes(np.shape(mf.elec_power_w), np.shape(rl.total_force_n)), dtype=np.intp)
+        a, b = np.shape(mf.elec_power_w), np.shape(rl.total_force_n)
+        gear = np.ones(a if a == b else np.broadcast_shapes(a, b), dtype=np.intp)
 
     acc = acc_stage.electric(veh.accessories, iv.speed_mps)
     aux = aux_stage.evaluate(veh.auxiliaries, iv, wh.torque_nm < 0.0)  # HVAC, lighting, steering, other
     bus_w = mf.elec_power_w + acc.bus_power_w + aux_stage.bus_power(aux)
     return {"road": rl, "wheel": wh, "brakes": br, "final_drive": fd, "gearbox": gb, "motor": mf,
-            "accessories": acc, "auxiliaries": aux, "gear": idx + 1, "bus_power_w": bus_w}
+            "accessories": acc, "auxiliaries": aux, "gear": gear, "bus_power_w": bus_w}
 
 
 def _bev(veh: Vehicle, iv: Intervals, soc_init) -> Flows:

@@ -36,6 +36,23 @@ class Limits:
         return np.where(self.missed, np.maximum(self.wheel_power_w, 0.0) * (1.0 - self.ratio), 0.0)
 
 
+def exceeds(value: F64, limit, magnitude: bool = False) -> NDArray[np.bool_]:
+    """``value > limit`` (``|value| > limit`` with ``magnitude``) per element; a scalar limit of +∞
+    (none set) is never exceeded, so the comparison passes are skipped."""
+    if np.ndim(limit) == 0 and limit == np.inf:
+        return np.zeros(np.shape(value), dtype=bool)
+    return (np.abs(value) if magnitude else value) > limit
+
+
+def _stacked(*masks) -> NDArray[np.bool_]:
+    """The masks on a leading axis, broadcast to one shape (``np.array`` when they share it already:
+    a fifth of the cost of ``np.stack(np.broadcast_arrays(...))``)."""
+    shape = np.shape(masks[0])
+    if all(np.shape(m) == shape for m in masks):
+        return np.array(masks, dtype=bool)
+    return np.stack(np.broadcast_arrays(*masks))
+
+
 def _ratio(limit, demand) -> F64:
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # (subnormal demands)
         r = np.where(np.abs(demand) > 0, np.abs(limit) / np.abs(demand), 1.0)
@@ -54,9 +71,8 @@ def limits_bev(wh, mf, bat) -> Limits:
     battery_power = (bat.over_power & discharging) | (bat.unserved_w > 0)
     low_voltage = bat.voltage_out_of_range & discharging
     empty = bat.soc_out_of_window & discharging
-    masks = np.stack(np.broadcast_arrays(
-        wh.over_adhesion, mf.over_power, mf.over_torque, mf.over_speed, battery_power,
-        bat.over_current & discharging, low_voltage, empty)) & driving
+    masks = _stacked(wh.over_adhesion, mf.over_power, mf.over_torque, mf.over_speed, battery_power,
+                     bat.over_current & discharging, low_voltage, empty) & driving
     missed = masks.any(axis=0)
     if not missed.any():
         return Limits(names=names, masks=masks, ratio=1.0, wheel_power_w=wh.power_w, missed=missed)
@@ -73,7 +89,7 @@ def limits_conventional(wh, ef, cl, stall, unserved_w) -> Limits:
     driving = wh.torque_nm > 0.0
     names = ("adhesion", "engine_torque", "engine_speed", "engine_stall", "no_drive")
     no_drive = (unserved_w > 0) & driving & (wh.speed_radps > 0)
-    masks = np.stack(np.broadcast_arrays(wh.over_adhesion, ef.over_torque, ef.over_speed, stall, no_drive)) & driving
+    masks = _stacked(wh.over_adhesion, ef.over_torque, ef.over_speed, stall, no_drive) & driving
     missed = masks.any(axis=0)
     if not missed.any():
         return Limits(names=names, masks=masks, ratio=1.0, wheel_power_w=wh.power_w, missed=missed)

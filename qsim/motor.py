@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .feasibility import exceeds
 from .maps import Curve, Map2D
 
 F64 = NDArray[np.float64]
@@ -100,6 +101,10 @@ def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F6
     else:
         t_max = p.max_torque(w) * p.torque_scale
         t_min = p.min_torque(w) * p.torque_scale
+    unlimited = np.ndim(p.max_power_w) == 0 and np.ndim(p.max_regen_power_w) == 0 and \
+        p.max_power_w == np.inf and p.max_regen_power_w == np.inf
+    if unlimited:  # no power limits beyond the envelope curves: P/ω = ∞ changes nothing
+        return t_max, t_min
     safe_w = np.where(w > 0.0, w, 1.0)
     t_max = np.where(w > 0.0, np.minimum(t_max, p.max_power_w / safe_w), t_max)
     t_min = np.where(w > 0.0, np.maximum(t_min, -p.max_regen_power_w / safe_w), t_min)
@@ -148,6 +153,6 @@ def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
         torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=mech, elec_power_w=mech + loss,
         loss_w=loss, max_torque_nm=t_max, min_torque_nm=t_min,
         over_torque=(torque_nm > t_max * (1 + tol) + tol) | (torque_nm < t_min * (1 + tol) - tol),
-        over_power=(mech > p.max_power_w * (1 + tol)) | (-mech > p.max_regen_power_w * (1 + tol)),
-        over_speed=np.abs(speed_radps) > p.max_speed_radps * (1 + tol),
+        over_power=exceeds(mech, p.max_power_w * (1 + tol)) | exceeds(-mech, p.max_regen_power_w * (1 + tol)),
+        over_speed=exceeds(speed_radps, p.max_speed_radps * (1 + tol), magnitude=True),
     )

@@ -71,7 +71,7 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
     v_air = v + wind_mps
     moving = v > 0.0
     # a level road (most cycles): cos θ = 1 and sin θ = 0 exactly, so the trigonometry is skipped
-    level = not np.any(grade_rad)
+    level = not (grade_rad.any() if isinstance(grade_rad, np.ndarray) else np.any(grade_rad))
     cos_g = 1.0 if level else np.cos(grade_rad)
     sin_g = grade_rad if level else np.sin(grade_rad)
     if p.model == "coastdown":

@@ -309,3 +309,19 @@ def test_integrate_by_hand_for_full_and_broadcast_lines():
     np.testing.assert_allclose(integrate(mixed, dt), [[by_hand] * 5, [2.0 * by_hand] * 5], rtol=1e-15)
     full = np.arange(12.0).reshape(3, 4)
     np.testing.assert_allclose(integrate(full, dt), [(full[i] * dt).sum() for i in range(3)], rtol=1e-15)
+
+
+def test_limit_checks_skip_only_limits_that_are_not_set():
+    from qsim.feasibility import _stacked, exceeds
+
+    x = np.array([-3.0, 0.0, 2.0, np.inf])
+    assert exceeds(x, np.inf).tolist() == [False, False, False, False]  # no limit set: never exceeded
+    assert exceeds(x, 1.0).tolist() == [False, False, True, True]
+    assert exceeds(x, 1.0, magnitude=True).tolist() == [True, False, True, True]
+    # a per-variant limit (a sweep's) is compared even where one variant has none
+    per = np.array([[np.inf], [1.0]])
+    assert exceeds(x, per).tolist() == [[False] * 4, [False, False, True, True]]
+    # masks of one shape, and masks that broadcast (a flag shared by all variants)
+    a, b = np.array([True, False]), np.array([[False, False], [True, False]])
+    assert _stacked(a, a).tolist() == [[True, False], [True, False]]
+    assert _stacked(a, b).tolist() == [[[True, False], [True, False]], [[False, False], [True, False]]]

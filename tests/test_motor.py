@@ -7,6 +7,7 @@ explained where they are used.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -85,6 +86,27 @@ def test_power_limit_caps_the_envelope():
     f = motor(m, arr(350.0, 250.0, -150.0), arr(100.0, 300.0, 300.0))
     np.testing.assert_array_equal(f.over_torque, [False, True, True])
     np.testing.assert_array_equal(f.over_power, [False, True, True])
+
+
+def test_speeds_located_once_give_the_lookups_each_makes_itself():
+    # the chain locates a map machine's speeds once for the loss map and both envelope curves
+    # (qsim.motor.locate); each lookup must give what it gives locating on its own — inside the
+    # map, at its nodes and beyond its top speed (clipped), with and without power limits
+    m = qsim.load_vehicle("compact_bev").motor
+    assert m._shared_speed_axis
+    rng = np.random.default_rng(3)
+    w = np.concatenate([rng.uniform(0.0, 1.2 * m.loss_map.x[-1], 400), m.loss_map.x, [0.0]])
+    t = rng.uniform(-250.0, 250.0, w.size)
+    cells = qsim.motor.locate(m, w)
+    for p in (m, dataclasses.replace(m, max_power_w=60e3, max_regen_power_w=40e3)):
+        for got, want in zip(torque_limits(p, w, cells), torque_limits(p, w)):
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-10)
+        np.testing.assert_array_equal(loss_power(p, w, t, cells), loss_power(p, w, t))
+        a, b = motor(p, t, w, cells=cells), motor(p, t, w)
+        np.testing.assert_array_equal(a.over_torque, b.over_torque)
+        np.testing.assert_array_equal(a.over_power, b.over_power)
+    unshared = dataclasses.replace(m, max_torque=Curve(m.max_torque.x * 1.01, m.max_torque.y))
+    assert not unshared._shared_speed_axis and qsim.motor.locate(unshared, w) is None
 
 
 # ------------------------------------------------------------------------------------ DC machine
