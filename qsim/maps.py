@@ -191,10 +191,17 @@ def read_table(path: Path, required: tuple[str, ...]) -> dict[str, F64]:
     return out
 
 
+def distinct(x: ArrayLike) -> F64:
+    """The distinct values of finite ``x``, ascending: ``np.unique``, which imports ``numpy.ma``
+    (some 10 ms of every ``qsim run``'s start-up)."""
+    s = np.sort(np.asarray(x, dtype=float).ravel())
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 def grid_from_long(x: F64, y: F64, z: F64, names: tuple[str, str, str], source: str) -> tuple[F64, F64, F64]:
     """Turn long-format rows (x, y, z) into strictly increasing axes and a full grid."""
-    xs = np.unique(x)
-    ys = np.unique(y)
+    xs = distinct(x)
+    ys = distinct(y)
     if xs.size < 2 or ys.size < 2:
         raise MapError(f"a map needs at least two distinct values of {names[0]} and {names[1]}", file=source,
                        fix="give a rectangular grid")

@@ -25,7 +25,7 @@ from .brakes import BrakeParams
 from .driveline import GearStageParams
 from .engine import EngineParams
 from .errors import MapError, QsimError, VehicleError, did_you_mean, read_text_file
-from .maps import Curve, Map2D, check_increasing, efficiency_to_loss, grid_from_long, read_table
+from .maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
 from .motor import MotorParams
 from .resources import resolve
 from .roadload import RoadLoadParams
@@ -339,7 +339,7 @@ BATTERY_COLUMNS = ("temperature_c", "soc", "ocv_v", "r_discharge_ohm", "r_charge
 @lru_cache(maxsize=128)
 def _cell_table(path: str, mtime: float, temperature_c: float) -> CellTable:
     cols = read_table(Path(path), BATTERY_COLUMNS)
-    temps = np.unique(cols["temperature_c"])
+    temps = distinct(cols["temperature_c"])
     per_t = []
     for temp in temps:
         sel = cols["temperature_c"] == temp
@@ -367,7 +367,7 @@ def _cell_table(path: str, mtime: float, temperature_c: float) -> CellTable:
         i0 = i1 - 1
         w = (temperature_c - temps[i0]) / (temps[i1] - temps[i0])
     a, b = per_t[i0], per_t[i1]
-    soc = np.union1d(a["soc"], b["soc"])
+    soc = distinct(np.concatenate((a["soc"], b["soc"])))  # (np.union1d)
     lo, hi = max(a["soc"][0], b["soc"][0]), min(a["soc"][-1], b["soc"][-1])
     soc = soc[(soc >= lo) & (soc <= hi)]
 
@@ -517,6 +517,8 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
 
 
 def _power_net(spec, base: Path):
+    if spec is None:  # (no [power_net]: qsim.power_net is not even imported)
+        return None
     from .power_net import from_spec
 
     return from_spec(spec, base)

@@ -181,3 +181,13 @@ def test_located_lookups_equal_the_direct_ones():
     assert c.shares_axis(m) and c.shares_axis(m.with_policy("extrapolate"))
     assert not Curve(x + 1.0, c.y).shares_axis(m)
     assert not Curve(x[:-1], c.y[:-1]).shares_axis(m)
+
+
+def test_distinct_values_are_numpys_unique():
+    # maps.distinct stands in for np.unique on the start-up path (which would import numpy.ma)
+    from qsim.maps import distinct
+
+    rng = np.random.default_rng(5)
+    x = np.round(rng.normal(size=500), 1)
+    for v in (x, x[:1], x[:0], np.array([0.0, -0.0, 3.0, 3.0, -2.5]), np.arange(6.0).reshape(2, 3)):
+        np.testing.assert_array_equal(distinct(v), np.unique(v))
