@@ -73,7 +73,7 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
     # a level road (most cycles): cos θ = 1 and sin θ = 0 exactly, so the trigonometry is skipped
     level = not (grade_rad.any() if isinstance(grade_rad, np.ndarray) else np.any(grade_rad))
     cos_g = 1.0 if level else np.cos(grade_rad)
-    sin_g = grade_rad if level else np.sin(grade_rad)
+    sin_g = None if level else np.sin(grade_rad)
     if p.model == "coastdown":
         aero = p.coastdown_c_ns2pm2 * v_air * np.abs(v_air)
         # A + B·v is measured on the level; it scales with the tyres' normal load (cos θ)
@@ -82,13 +82,19 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
         aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * v_air * np.abs(v_air)
         rolling = np.where(moving, p.mass_kg * p.gravity_mps2 * cos_g
                            * (p.rolling_coefficient + p.rolling_coefficient_spm * v), 0.0)
-    grade = p.mass_kg * p.gravity_mps2 * sin_g
     inertia = (p.mass_kg + p.rotating_mass_kg) * accel_mps2
-    total = aero + rolling + grade + inertia
+    if level:  # no grade force: one zero array (a read-only view for stacked variants) for it and its power
+        shape = np.broadcast_shapes(np.shape(p.mass_kg), np.shape(v))
+        grade = grade_power = np.zeros(shape) if len(shape) <= 1 else np.broadcast_to(0.0, shape)
+        total = aero + rolling + inertia  # (aero + rolling is never −0, so adding the zero changes no bit)
+    else:
+        grade = p.mass_kg * p.gravity_mps2 * sin_g
+        grade_power = grade * v
+        total = aero + rolling + grade + inertia
     if p.fixed_rotating_mass_kg is None:
         geared = 0.0
     else:
         geared = (p.rotating_mass_kg - p.fixed_rotating_mass_kg) * accel_mps2 * v
     return RoadLoad(aero_force_n=aero, rolling_force_n=rolling, grade_force_n=grade, inertia_force_n=inertia,
                     total_force_n=total, aero_power_w=aero * v, rolling_power_w=rolling * v,
-                    grade_power_w=grade * v, inertia_power_w=inertia * v - geared, geared_inertia_power_w=geared)
+                    grade_power_w=grade_power, inertia_power_w=inertia * v - geared, geared_inertia_power_w=geared)
