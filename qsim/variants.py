@@ -84,21 +84,35 @@ COMPOSE_RTOL = 1e-12
 # Leaves of a vehicle
 
 
+_FIELD_NAMES: dict[type, tuple[str, ...] | None] = {}
+
+
+def _field_names(cls: type) -> tuple[str, ...] | None:
+    """The field names of a dataclass type (None for any other type), looked up once per type."""
+    try:
+        return _FIELD_NAMES[cls]
+    except KeyError:
+        names = tuple(f.name for f in dataclasses.fields(cls)) if dataclasses.is_dataclass(cls) else None
+        _FIELD_NAMES[cls] = names
+        return names
+
+
 def leaves(vehicle: Vehicle) -> dict[str, Any]:
     """Every stage parameter of ``vehicle`` by dotted path (``road.mass_kg``, ``motor.loss_map.z`` …)."""
     out: dict[str, Any] = {}
 
-    def walk(obj: Any, prefix: str) -> None:
-        for f in dataclasses.fields(obj):
-            if not prefix and f.name in NOT_PARAMETERS:
+    def walk(obj: Any, names: tuple[str, ...], prefix: str) -> None:
+        for name in names:
+            if not prefix and name in NOT_PARAMETERS:
                 continue
-            v = getattr(obj, f.name)
-            if dataclasses.is_dataclass(v) and not isinstance(v, type):
-                walk(v, f"{prefix}{f.name}.")
+            v = getattr(obj, name)
+            inner = _field_names(type(v))
+            if inner is not None:
+                walk(v, inner, f"{prefix}{name}.")
             else:
-                out[prefix + f.name] = v
+                out[prefix + name] = v
 
-    walk(vehicle, "")
+    walk(vehicle, _field_names(type(vehicle)), "")
     return out
 
 
