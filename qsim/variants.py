@@ -116,8 +116,13 @@ def leaves(vehicle: Vehicle) -> dict[str, Any]:
     return out
 
 
+_NUMBER_TYPES = frozenset({float, int, np.float64, np.int64})
+
+
 def is_number(v: Any) -> bool:
     """A real scalar (``bool`` is a flag, not a number)."""
+    if type(v) in _NUMBER_TYPES:  # (the common leaves, without the checks below)
+        return True
     if isinstance(v, (bool, np.bool_)):
         return False
     if isinstance(v, (int, float, np.integer, np.floating)):
@@ -618,13 +623,15 @@ class Plan:
         errors = self.invalid(codes)
         direct: list[int] = []
         ok: list[int] = []
-        for r, code in enumerate(codes):
-            if r in errors:
-                continue
-            if any(isinstance(self.probes[k].get(int(c)), str) for k, c in enumerate(code) if int(c) != self.ref[k]):
-                direct.append(r)  # a probe failed in the reference context: build this one from the file
-            else:
-                ok.append(r)
+        # a variant with a value whose probe failed in the reference context is built from the file
+        failed = np.zeros(len(codes), dtype=bool)
+        for k, table in enumerate(self.probes):
+            bad = [j for j, p in table.items() if isinstance(p, str) and j != self.ref[k]]
+            if bad:
+                failed |= np.isin(codes[:, k], bad)
+        for r in range(len(codes)):
+            if r not in errors:
+                (direct if failed[r] else ok).append(r)
         groups: list[Group] = []
         if ok:
             groups.extend(self._compose(codes[ok], ok))
@@ -693,7 +700,7 @@ class Plan:
     def _compose(self, codes: NDArray[np.integer], index: list[int]) -> list[Group]:
         varying = list(self.touched_by)
         values = {p: self._leaf_values(p, codes) for p in varying}
-        numeric = [p for p in varying if all(stackable(p, x) for x in values[p])]
+        numeric = [p for p in varying if stackable(p, 0.0) and all(is_number(x) for x in values[p])]
         structural = [p for p in varying if p not in numeric]
         groups: dict[tuple, Group] = {}
         for r in range(len(codes)):
