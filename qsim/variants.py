@@ -69,12 +69,12 @@ _learned_unstackable: set[str] = set()
 #: strategy runs compiled (:func:`qsim.series.stacks`), else its variants are evaluated one at a time.
 VECTORISED_POWERTRAINS = frozenset({"bev", "conventional"})
 
-#: Elements (variants × intervals × gear candidates) per array pass: 256 kB per flow array, so
-#: that the chain's temporaries stay near the core's caches (UDDS: 23 variants a pass; measured
-#: with benchmarks/bench_sweep.py, where 8…32 variants ran 10–20 % faster than 96 or more, and the
-#: Python overhead of a pass is still below 15 %). It also bounds the memory of a sweep of any size
-#: (about 14 MB of arrays per pass).
-CHUNK_ELEMENTS = 32_768
+#: Elements (variants × intervals × gear candidates) per array pass: 400 kB per flow array, so
+#: that the chain's temporaries stay near the core's caches (UDDS: 36 variants a pass; measured
+#: with benchmarks/bench_sweep.py, where 8…32 variants ran 10–20 % faster than 96 or more; after
+#: the chain's passes got fewer, 36 ran 3–8 % faster than 23 and 48, array and compiled battery
+#: solvers alike). It also bounds the memory of a sweep of any size (about 22 MB of arrays per pass).
+CHUNK_ELEMENTS = 50_000
 
 #: Relative tolerance of the check that composed leaves equal built ones (round-off only).
 COMPOSE_RTOL = 1e-12
