@@ -7,7 +7,9 @@ In-process timing covers `qsim.simulate(vehicle, cycle)` with the vehicle and cy
 `SimDrive.run()` timed by `benchmarks.peer_fastsim.time_runs` — with both battery solvers, and all
 runs interleaved so that the medians and ratios see the same (drifting) machine. FASTSim 3 runs its bundled Renault
 Zoe (battery-electric) and Ford Fusion (conventional) on the same trace. Cold start is the wall time
-of a fresh `python -m qsim run ...` process, table and JSON output. Medians are reported.
+of a fresh `python -m qsim run ...` process, table and JSON output, taking turns with a fresh
+`python -c "import numpy"` (the issue's yardstick for this machine: ~0.17 s) so that the target can
+also be read against the machine's speed of the moment. Medians are reported.
 """
 
 from __future__ import annotations
@@ -79,17 +81,20 @@ def interleaved(pairs, cycle: str, repeats: int, blocks: int = 30) -> dict:
     return {k: statistics.median(v) for k, v in times.items()}
 
 
-def cold_start(args: list[str], repeats: int) -> float:
-    times = []
+def cold_starts(commands: dict[str, list[str]], repeats: int) -> dict[str, float]:
+    """Median wall time of each command (a fresh process each time), the commands taking turns."""
+    times: dict[str, list[float]] = {k: [] for k in commands}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "qsim", *args], check=True, capture_output=True, cwd=ROOT)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for key, cmd in commands.items():
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True, cwd=ROOT)
+            times[key].append(time.perf_counter() - t0)
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 TARGET_RUN_S = 1e-3  # issue 2 §9: one UDDS run in-process, battery-electric and conventional car
 TARGET_COLD_S = 0.6  # issue 2 §9: `qsim run` to a table or JSON from a cold start
+ISSUE_NUMPY_IMPORT_S = 0.17  # `import numpy` on this machine, as the issue quotes it beside that target
 ISSUE_FASTSIM_S = {"zoe": 52e-3, "fusion": 16e-3}  # FASTSim 3.1.0 on this machine, as the issue quotes it
 
 
@@ -126,27 +131,25 @@ def main(argv=None) -> int:
                          f"≥ {need:.0f}× needed) {p / q:.1f}×, {'met' if p / q >= need else 'NOT met'}")
             print(line)
     print()
-    print(f"`qsim run` cold start, wall time (median of {args.cold_repeats}):")
-    colds = []
+    print(f"`qsim run` cold start, wall time (median of {args.cold_repeats}, the commands taking turns):")
+    qsim_cmd = [sys.executable, "-m", "qsim"]
+    cold = cold_starts({"table": qsim_cmd + ["run", "compact_bev", args.cycle, "--format", "table"],
+                        "json": qsim_cmd + ["run", "compact_bev", args.cycle, "--format", "json"],
+                        "version": qsim_cmd + ["--version"], "numpy": [sys.executable, "-c", "import numpy"],
+                        "pass": [sys.executable, "-c", "pass"]}, args.cold_repeats)
     for fmt in ("table", "json"):
-        t = cold_start(["run", "compact_bev", args.cycle, "--format", fmt], args.cold_repeats)
-        colds.append(t)
-        print(f"  compact_bev {args.cycle} --format {fmt:5s}: {t:.3f} s")
-    print(f"  target ≤ {TARGET_COLD_S} s: {'met' if max(colds) <= TARGET_COLD_S else 'NOT met'}")
-    base = cold_start(["--version"], args.cold_repeats)
-    print(f"  (qsim --version: {base:.3f} s; python -c pass: "
-          f"{statistics.median([_py_start() for _ in range(args.cold_repeats)]):.3f} s)")
+        print(f"  compact_bev {args.cycle} --format {fmt:5s}: {cold[fmt]:.3f} s")
+    worst = max(cold["table"], cold["json"])
+    print(f"  target ≤ {TARGET_COLD_S} s: {'met' if worst <= TARGET_COLD_S else 'NOT met'}; against `import numpy` "
+          f"in the same minutes ({cold['numpy']:.3f} s here, {ISSUE_NUMPY_IMPORT_S} s when the target was set: "
+          f"≤ {TARGET_COLD_S / ISSUE_NUMPY_IMPORT_S:.1f}× needed) {worst / cold['numpy']:.1f}×, "
+          f"{'met' if worst / cold['numpy'] <= TARGET_COLD_S / ISSUE_NUMPY_IMPORT_S else 'NOT met'}")
+    print(f"  (qsim --version: {cold['version']:.3f} s; python -c pass: {cold['pass']:.3f} s)")
     mods = subprocess.run([sys.executable, "-c", "import sys, qsim.cli; from qsim import simulate;"
                            "print(int('pandas' in sys.modules), int('scipy' in sys.modules))"],
                           capture_output=True, text=True, cwd=ROOT).stdout.split()
     print(f"  run path imports pandas: {bool(int(mods[0]))}, scipy: {bool(int(mods[1]))}")
     return 0
-
-
-def _py_start() -> float:
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "pass"], check=True)
-    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":
