@@ -268,15 +268,17 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
     c = eff * dt_s / q  # SOC change per ampere over each interval
     two_p = 2.0 * power_w
     four_p = 4.0 * power_w
-    soc_mid = np.broadcast_to(soc_start, power_w.shape)
+    soc_mid = None  # the first pass: every interval at its row's start SOC
     current = None
-    for k in range(max_iter):
-        if k == 0 and max_iter > 1 and np.size(soc_start) < power_w.size:
-            # the first pass has every interval at its row's start SOC: the tables are looked up
-            # once per row (the same values the lookup of that constant trajectory gives)
+    for _ in range(max_iter):
+        if soc_mid is None and max_iter > 1 and np.size(soc_start) < power_w.size:
+            # the tables looked up once per row (the same values the lookup of that constant
+            # trajectory gives)
             ocv = np.interp(soc_start, soc_x, ocv_tab)
             r = np.where(charging, np.interp(soc_start + 2.0, x_r, r_tab), np.interp(soc_start, x_r, r_tab))
         else:
+            if soc_mid is None:
+                soc_mid = np.broadcast_to(soc_start, power_w.shape)
             ocv = np.interp(soc_mid, soc_x, ocv_tab)
             r = np.interp(soc_mid + shift, x_r, r_tab)
         if per_row:
