@@ -55,6 +55,7 @@ SIZES = (1, 10, 100, 1_000, 10_000, 100_000)
 
 #: Targets of issue 5 (§5): end-to-end sweep throughput per core, and the 100 000-variant peak memory.
 TARGET_BEV = 5e6
+ISSUE_FASTSIM_VPS = 28e3  # FASTSim 3.1.0, one process, as the issue measured it when it set TARGET_BEV
 TARGET_SERIES = 1e6
 TARGET_PEAK_MB = 4000.0
 
@@ -220,6 +221,10 @@ def main(argv=None) -> int:
     print(f"target ≥ {TARGET_BEV / 1e6:.0f} M vehicle-s/s per core (battery-electric sweep, end to end): "
           f"best {best_bev / 1e6:.2f} M, {'met' if best_bev >= TARGET_BEV else 'NOT met'} "
           f"(array passes alone: best {best_chain / 1e6:.2f} M)")
+    if fs_core:  # the machine's speed drifts: the target read as the ratio to FASTSim in this run
+        need = TARGET_BEV / ISSUE_FASTSIM_VPS
+        print(f"  as a ratio (FASTSim {ISSUE_FASTSIM_VPS / 1e3:.0f} k vehicle-s/s when the target was set: "
+              f"≥ {need:.0f}× needed) {best_bev / fs_core:.0f}×, {'met' if best_bev / fs_core >= need else 'NOT met'}")
     z = time_sweep(1000, a.repeats, mode="zip")
     report["zip_1000"] = z
     print(f"\nzip (each variant built from the file), N = 1000: {z['per_core'] / 1e6:.3f} M vehicle-s/s per core")
