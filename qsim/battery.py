@@ -198,7 +198,7 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
     chem = ocv * current
     internal = current * current * r
     terminal = chem - internal
-    coulombic = np.where(charging, ocv * (1.0 - eta_c) * -current, 0.0)
+    coulombic = np.where(charging, ocv * (eta_c - 1.0) * current, 0.0)  # = ocv·(1 − η)·(−I), bit for bit
     stored = ocv * dq / dt_s
     v_term = ocv - r * current
     ns = p.cells_series
@@ -206,8 +206,8 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
         terminal_power_w=terminal, current_a=current, ocv_v=ocv, terminal_voltage_v=v_term,
         resistance_ohm=r, soc=soc_end, soc_start=np.asarray(soc0), chemical_power_w=chem,
         internal_loss_w=internal, coulombic_loss_w=coulombic, stored_power_w=stored,
-        unserved_w=np.where(infeasible, power_w - terminal, 0.0),
-        over_power=infeasible | (power_w > p.max_discharge_power_w) | (-power_w > p.max_charge_power_w),
+        unserved_w=np.where(infeasible, power_w - terminal, 0.0) if infeasible.any() else np.zeros(terminal.shape),
+        over_power=infeasible | (power_w > p.max_discharge_power_w) | (power_w < -p.max_charge_power_w),
         over_current=exceeds(current, p.max_current_a, magnitude=True),
         soc_out_of_window=(soc_end < p.soc_min - 1e-12) | (soc_end > p.soc_max + 1e-12),
         voltage_out_of_range=(v_term < ns * p.min_cell_voltage_v) | exceeds(v_term, ns * p.max_cell_voltage_v),

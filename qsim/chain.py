@@ -134,8 +134,9 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
     # regeneration is limited by the machine, the brake settings and the battery's charge power
     # (plus what the accessories take from the bus; machine losses neglected, which is conservative)
     p_charge = veh.battery.max_charge_power_w + veh.accessories.electrical_power_w
+    turning = w_motor > 0
     t_regen = np.maximum(np.maximum(t_min, -veh.regen_max_torque_nm),
-                         np.where(w_motor > 0, -p_charge / np.where(w_motor > 0, w_motor, 1.0), 0.0))
+                         np.where(turning, -p_charge / np.where(turning, w_motor, 1.0), 0.0))
     t_lim = wheel_torque_limit(veh.final_drive, veh.final_drive_ratio,
                                wheel_torque_limit(gearbox, gear_ratio, t_regen))
     br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)
