@@ -6,6 +6,7 @@ code 1, never a traceback.
 
 from __future__ import annotations
 
+import gc
 import json
 import sys
 
@@ -284,6 +285,11 @@ def show(vehicle, fmt):
 
 
 def main() -> None:  # console-script entry point
+    # What the imports built lives until the process ends: take it out of the cyclic garbage
+    # collector's sight, so that neither a collection during the command nor the interpreter's
+    # shutdown walks those ~40 000 objects again (the shutdown's walk took 55–70 ms of every
+    # `qsim run`). Objects the command creates are collected as usual.
+    gc.freeze()
     cli(prog_name="qsim")
 
 
