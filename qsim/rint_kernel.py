@@ -144,7 +144,8 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                 r, ar = _interp(sm + shift, xr, r_t, r_s, ar)
                 r *= kr
                 disc = o * o - 4.0 * r * p
-                new = 2.0 * p / (o + (np.sqrt(disc) if disc > 0.0 else 0.0))
+                root = np.sqrt(disc) if disc > 0.0 else 0.0
+                new = 2.0 * p / (o + root)
                 d = abs(new - cur)
                 cur = new
                 if d * d <= tol * (1.0 + abs(new)) * d_old or d == 0.0:
@@ -154,7 +155,7 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                     # tables' slopes, |∂I/∂I₀| ≤ ½c·|I|·(|OCV'| + |I|·|R'|)/√(OCV² − 4RP) (the Rint
                     # quadratic differentiated; the slope of the located segment, which at a clamped
                     # end overstates it), and stop if the error it implies is already below tol
-                    grow = 0.5 * c * abs(new) * (abs(ocv_s[a]) * kv + abs(new) * abs(r_s[ar]) * kr) / np.sqrt(disc)
+                    grow = 0.5 * c * abs(new) * (abs(ocv_s[a]) * kv + abs(new) * abs(r_s[ar]) * kr) / root
                     if grow * d <= tol * (1.0 + abs(new)):
                         break
                 d_old = d
