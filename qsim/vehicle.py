@@ -556,24 +556,33 @@ def _battery_model(b: schema.Battery, rint_params: RintParams):
     return None
 
 
+@lru_cache(maxsize=128)
+def _motor_maps(path: str, mtime: float, env_path: str, env_mtime: float, policy: str) -> tuple[Map2D, Curve, Curve]:
+    """A map machine's loss map and envelope curves (immutable: shared by every vehicle built from
+    the same files, e.g. a sweep's probe vehicles)."""
+    w, t, loss = _motor_map(path, mtime)
+    ew, tmax, tmin = _envelope(env_path, env_mtime, "min_torque_nm")
+    return (Map2D(w, t, loss, z_name="loss_w", source=path, policy=policy),
+            Curve(ew, tmax, y_name="max_torque_nm", source=env_path),
+            Curve(ew, tmin, y_name="min_torque_nm", source=env_path))
+
+
 def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> MotorParams:
     inf = np.inf
     if mo.model == "map":
         p, m = _file(mo.efficiency_map, base, f"{key}.efficiency_map")
-        w, t, loss = _motor_map(p, m)
         pe, me = _file(mo.envelope, base, f"{key}.envelope")
         ew, tmax, tmin = _envelope(pe, me, "min_torque_nm")
         if np.any(tmax < 0) or np.any(tmin > 0):
             raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
                                fix=f"check {pe}")
+        loss_map, max_torque, min_torque = _motor_maps(p, m, pe, me, mo.out_of_range)
         scale = 1.0
         if mo.peak_torque_nm is not None:
             scale = mo.peak_torque_nm / tmax.max()
         elif mo.peak_power_w is not None:
             scale = mo.peak_power_w / (tmax * ew).max()
-        return MotorParams(model="map", max_torque=Curve(ew, tmax, y_name="max_torque_nm", source=pe),
-                           min_torque=Curve(ew, tmin, y_name="min_torque_nm", source=pe),
-                           loss_map=Map2D(w, t, loss, z_name="loss_w", source=p, policy=mo.out_of_range),
+        return MotorParams(model="map", max_torque=max_torque, min_torque=min_torque, loss_map=loss_map,
                            torque_scale=scale, max_power_w=mo.max_power_w or inf,
                            max_regen_power_w=mo.max_regen_power_w or inf,
                            max_speed_radps=mo.max_speed_radps or float(ew[-1]))
@@ -593,11 +602,22 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
                        max_speed_radps=mo.max_speed_radps or (supply / k if np.isfinite(supply) else inf))
 
 
+@lru_cache(maxsize=128)
+def _engine_maps(path: str, mtime: float, env_path: str, env_mtime: float) -> tuple[Map2D, Curve, Curve]:
+    """An engine's fuel map, full-load and closed-throttle curves (immutable: shared by every vehicle
+    built from the same files)."""
+    w, t, f = _fuel_map(path, mtime)
+    ew, tmax, tct = _envelope(env_path, env_mtime, "closed_throttle_torque_nm")
+    return (Map2D(w, t, f, z_name="fuel_rate_gps", source=path, policy="extrapolate"),
+            Curve(ew, tmax, y_name="max_torque_nm", source=env_path),
+            Curve(ew, np.minimum(tct, 0.0), y_name="closed_throttle_torque_nm", source=env_path))
+
+
 def _engine(e: schema.Engine, base: Path) -> EngineParams:
     p, m = _file(e.fuel_map, base, "engine.fuel_map")
-    w, t, f = _fuel_map(p, m)
     pe, me = _file(e.envelope, base, "engine.envelope")
-    ew, tmax, tct = _envelope(pe, me, "closed_throttle_torque_nm")
+    ew, tmax, _ = _envelope(pe, me, "closed_throttle_torque_nm")
+    fuel_map, max_torque, closed_throttle = _engine_maps(p, m, pe, me)
     scale = 1.0
     if e.peak_torque_nm is not None:
         scale = e.peak_torque_nm / tmax.max()
@@ -605,9 +625,7 @@ def _engine(e: schema.Engine, base: Path) -> EngineParams:
         scale = e.peak_power_w / (tmax * ew).max()
     lhv, dens, co2 = FUELS.get(e.fuel, (None, None, None))
     return EngineParams(
-        fuel_map=Map2D(w, t, f, z_name="fuel_rate_gps", source=p, policy="extrapolate"),
-        max_torque=Curve(ew, tmax, y_name="max_torque_nm", source=pe),
-        closed_throttle_torque=Curve(ew, np.minimum(tct, 0.0), y_name="closed_throttle_torque_nm", source=pe),
+        fuel_map=fuel_map, max_torque=max_torque, closed_throttle_torque=closed_throttle,
         idle_speed_radps=e.idle_speed_radps, max_speed_radps=e.max_speed_radps or float(ew[-1]),
         lhv_jpkg=e.lhv_jpkg or lhv, density_kgpl=e.density_kgpl or dens, co2_gpg=e.co2_gpg or co2,
         torque_scale=scale, idle_fuel_rate_gps=e.idle_fuel_rate_gps, fuel_cut=e.fuel_cut,
