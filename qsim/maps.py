@@ -99,7 +99,7 @@ class Map2D:
         """Bilinear interpolation at the query points (broadcast together)."""
         xq = np.asarray(xq, dtype=float)
         i, fx = _locate(self.x, xq, self.policy, self.x_name, self.source, self._x_step)
-        return self.at_x((i, fx), yq)
+        return self.at_x((i, fx, self.policy != "extrapolate"), yq)
 
     def locate_x(self, xq: ArrayLike) -> tuple[NDArray[np.intp], F64, bool]:
         """The cells and fractions of ``xq`` on the first axis, and whether the fractions are within
@@ -110,7 +110,7 @@ class Map2D:
 
     def at_x(self, x_cells: tuple, yq: ArrayLike) -> F64:
         """Bilinear interpolation with the first axis already located (:meth:`locate_x`)."""
-        i, fx = x_cells[0], x_cells[1]
+        i, fx, _ = x_cells
         yq = np.asarray(yq, dtype=float)
         j, fy = _locate(self.y, yq, self.policy, self.y_name, self.source, self._y_step)
         ny = self.y.size
@@ -147,8 +147,8 @@ class Curve:
         """The curve at points already located on its axis (cells and fractions from
         :meth:`Map2D.locate_x` of a map on the same axis, see :meth:`shares_axis`). Fractions outside
         [0, 1] (a map that extrapolates) are clipped: the curve is held constant beyond its ends."""
-        i, f = x_cells[0], x_cells[1]
-        if len(x_cells) < 3 or not x_cells[2]:
+        i, f, inside = x_cells
+        if not inside:
             f = np.minimum(np.maximum(f, 0.0), 1.0)
         return self.y[i] + self._dy[i] * f
 
