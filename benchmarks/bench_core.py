@@ -7,7 +7,8 @@ In-process timing covers `qsim.simulate(vehicle, cycle)` with the vehicle and cy
 `SimDrive.run()` timed by `benchmarks.peer_fastsim.time_runs` — with both battery solvers, and all
 runs interleaved so that the medians and ratios see the same (drifting) machine. FASTSim 3 runs its bundled Renault
 Zoe (battery-electric) and Ford Fusion (conventional) on the same trace. Cold start is the wall time
-of a fresh `python -m qsim run ...` process, table and JSON output, taking turns with a fresh
+of a fresh `python -m qsim run ...` process (qsim's bytecode compiled first, as `pip install` does),
+table and JSON output, taking turns with a fresh
 `python -c "import numpy"` (the issue's yardstick for this machine: ~0.17 s) so that the target can
 also be read against the machine's speed of the moment. Medians are reported.
 """
@@ -15,6 +16,7 @@ also be read against the machine's speed of the moment. Medians are reported.
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
 import statistics
 import subprocess
@@ -131,7 +133,13 @@ def main(argv=None) -> int:
                          f"≥ {need:.0f}× needed) {p / q:.1f}×, {'met' if p / q >= need else 'NOT met'}")
             print(line)
     print()
-    print(f"`qsim run` cold start, wall time (median of {args.cold_repeats}, the commands taking turns):")
+    # what an installed qsim starts from: `pip install` compiles the package's bytecode. Python
+    # writes it itself on a first import, but not with PYTHONDONTWRITEBYTECODE set (as in some CI
+    # and sandbox shells), where every start would compile qsim's ~30 modules again (+80 ms here)
+    compileall.compile_dir(ROOT / "qsim", quiet=1)
+    dont = os.environ.get("PYTHONDONTWRITEBYTECODE")
+    print(f"`qsim run` cold start, wall time (median of {args.cold_repeats}, the commands taking turns; qsim's "
+          f"bytecode compiled first, as pip install does{'; PYTHONDONTWRITEBYTECODE is set here' if dont else ''}):")
     qsim_cmd = [sys.executable, "-m", "qsim"]
     cold = cold_starts({"table": qsim_cmd + ["run", "compact_bev", args.cycle, "--format", "table"],
                         "json": qsim_cmd + ["run", "compact_bev", args.cycle, "--format", "json"],

@@ -298,3 +298,23 @@ def test_the_array_solver_iterates_to_convergence_on_a_strongly_coupled_pack(mon
     assert np.abs(capped.soc - ref.soc).max() > 1e-7  # the case needs more than 30 passes
     np.testing.assert_allclose(got.soc, ref.soc, rtol=0, atol=1e-9)
     np.testing.assert_allclose(got.current_a, ref.current_a, rtol=1e-8, atol=1e-6)
+
+
+@pytest.mark.parametrize("cycle", ["udds", "us06"])
+def test_the_stopping_rule_keeps_the_tolerance_on_a_car_pack(cycle):
+    """Whatever its stopping rule, the solver's currents must be within ``tol`` (1e-10 of the
+    largest current) of the converged trajectory: here the array solve iterated 15 passes with
+    ``tol = 0`` (a car pack contracts by some 300× per pass, so that is round-off). Fails for a rule
+    that stops a pass or two early (checked: stopping where the error estimated from the last two
+    passes' contraction is below 1e4·tol)."""
+    from qsim.chain import electric_drive
+    from qsim.cycle import discretise
+
+    v = qsim.load_vehicle("compact_bev")
+    iv = discretise(qsim.load_cycle(cycle))
+    power = electric_drive(v, iv)["bus_power_w"]
+    got = rint(v.battery, power, iv.dt_s, v.soc_init)
+    ref = rint(v.battery, power, iv.dt_s, v.soc_init, tol=0.0, max_iter=15)
+    scale = 1.0 + np.abs(ref.current_a).max()
+    assert np.abs(got.current_a - ref.current_a).max() <= 1e-10 * scale
+    np.testing.assert_allclose(got.soc, ref.soc, rtol=0, atol=1e-12)
