@@ -21,8 +21,11 @@ The SOC trajectory must be consistent with the SOC-dependent OCV: OCV and R are 
 interval's mid-point SOC, which depends on the currents before it. Instead of a per-step loop this
 is solved as a fixed point over the whole array — currents from OCV, SOC by a cumulative sum, OCV
 again — which converges in a few passes because OCV varies slowly with SOC (the update is a
-contraction with factor ≈ (dOCV/dSOC)·ΔSOC/OCV ≪ 1); it stops when the currents change by less
-than 1e-10 of their largest value. Every pass is fully vectorised. The OCV and R of the last pass
+contraction with factor ≈ (dOCV/dSOC)·ΔSOC/OCV ≪ 1); it stops when the currents are within
+1e-10 of their largest value: when a pass moves them by less, or when the error left after a pass,
+estimated from the contraction the last two passes show, is below it. Stacked rows (design
+variants) are judged each on its own and keep the pass they converge at, so a variant of a sweep
+gets exactly the numbers of its own run. Every pass is fully vectorised. The OCV and R of the last pass
 are used for every energy line, so the per-interval identities hold exactly whatever the tolerance.
 With numba installed (the ``fast`` extra) a compiled loop can solve the same equations step by
 step instead (:mod:`qsim.rint_kernel`; :mod:`qsim.kernels` says when it is used: large sweeps, or
@@ -44,7 +47,7 @@ from . import kernels
 from .feasibility import exceeds
 
 F64 = NDArray[np.float64]
-#: Passes the array solver may take. A car pack converges in 6–7; a pack small for its demand
+#: Passes the array solver may take. A car pack converges in 5–6; a pack small for its demand
 #: (strong coupling of current and SOC, e.g. a 0.5 Ah module string at tens of kW) needed ~40, and
 #: the former cap of 30 returned unconverged SOC paths (3e-7 … 1.7e-6 off): now only a safeguard.
 MAX_PASSES = 200
@@ -254,8 +257,8 @@ def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging, eff, 
 
 def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, eff, tol: float, max_iter: int):
     """The array solver: currents from OCV, SOC by a cumulative sum, OCV again, until the currents
-    move by less than ``tol`` of their largest value (see the module docstring). Pack scalings that
-    are the same for every row are folded into the tables once."""
+    are within ``tol`` of their largest value, each row on its own (see the module docstring). Pack
+    scalings that are the same for every row are folded into the tables once."""
     q = p.capacity_c
     soc_x, x_r = p.cell.soc, p._r_table[0]
     per_row = np.ndim(p.cells_series) or np.ndim(p.cells_parallel)  # pack size varies by variant
@@ -270,6 +273,9 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
     four_p = 4.0 * power_w
     soc_mid = None  # the first pass: every interval at its row's start SOC
     current = None
+    moved = None  # the largest change of each row in the previous pass
+    stacked = power_w.ndim > 1  # rows (design variants, candidates): each keeps the pass it converged at
+    finished = kept = None
     for _ in range(max_iter):
         if soc_mid is None and max_iter > 1 and np.size(soc_start) < power_w.size:
             # the tables looked up once per row (the same values the lookup of that constant
@@ -289,10 +295,39 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
         dsoc = new * c
         soc_end = soc_start - np.cumsum(dsoc, axis=-1)
         soc_mid = soc_end + 0.5 * dsoc
-        done = current is not None and float(np.abs(new - current).max()) <= tol * (1.0 + float(np.abs(new).max()))
+        done = False
+        if current is not None:
+            # per row: converged when this pass moved its currents by less than ``allowed``, or when
+            # the error left after it, estimated from the contraction of the last two passes
+            # (ρ = d/d_prev: d·ρ/(1 − ρ)), is below that — the compiled solver's rule
+            d = np.abs(new - current).max(axis=-1)
+            allowed = tol * (1.0 + np.abs(new).max(axis=-1))
+            done = d <= allowed
+            if moved is not None:
+                done |= (d < moved) & (d * d <= allowed * (moved - d))
+            moved = d
         current = new
-        if done:
+        if not stacked:
+            if done:
+                break
+            continue
+        # stacked rows: a row that converges keeps that pass (the one it would stop at alone, so a
+        # variant of a sweep gets exactly its own run's numbers), the others iterate on
+        if finished is None:
+            finished = np.zeros(power_w.shape[:-1], dtype=bool)
+            kept = [np.array(np.broadcast_to(x, power_w.shape)) for x in (ocv, r, current, soc_end, disc)]
+        fresh = done & ~finished
+        if fresh.any():
+            for k, x in zip(kept, (ocv, r, current, soc_end, disc)):
+                k[fresh] = np.broadcast_to(x, power_w.shape)[fresh]
+            finished |= fresh
+        if finished.all():
             break
+    if stacked and finished is not None:
+        if not finished.all():  # (max_iter reached) the last pass
+            for k, x in zip(kept, (ocv, r, current, soc_end, disc)):
+                k[~finished] = np.broadcast_to(x, power_w.shape)[~finished]
+        ocv, r, current, soc_end, disc = kept
     # The last pass's OCV and R (at the previous trajectory's mid-points, equal to the converged one
     # within ``tol``) are used for every energy line, so the per-interval identities hold exactly.
     infeasible = disc < 0.0

@@ -28,7 +28,7 @@ Interpolation is ``numpy.interp``'s: linear between table points, clamped at the
 starts from the previous interval's table segment. Variants (rows) are independent and solved one
 after the other. Measured: 40–55 ns per interval and variant on the development machine (64–74 ns
 before the first guess and the first-evaluation stop, in the same session), against some 300 ns for
-the array solver's six or seven passes.
+the array solver's five or six passes.
 """
 
 from __future__ import annotations

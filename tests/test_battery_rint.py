@@ -318,3 +318,21 @@ def test_the_stopping_rule_keeps_the_tolerance_on_a_car_pack(cycle):
     scale = 1.0 + np.abs(ref.current_a).max()
     assert np.abs(got.current_a - ref.current_a).max() <= 1e-10 * scale
     np.testing.assert_allclose(got.soc, ref.soc, rtol=0, atol=1e-12)
+
+
+def test_stacked_rows_get_exactly_the_solution_each_gets_alone():
+    """A sweep stacks its variants as rows of one solve. Each row is judged converged on its own and
+    keeps the pass it converges at, so its numbers are bit for bit those of its own run (a shared
+    stopping decision would iterate some rows once more than alone: 1e-13 apart)."""
+    from qsim.chain import electric_drive
+    from qsim.cycle import discretise
+
+    v = qsim.load_vehicle("compact_bev")
+    iv = discretise(qsim.load_cycle("us06"))
+    power = electric_drive(v, iv)["bus_power_w"] * np.linspace(0.5, 1.6, 8)[:, None]
+    soc0 = np.linspace(0.5, 0.95, 8)
+    stacked = rint(v.battery, power, iv.dt_s, soc0)
+    for k in range(len(soc0)):
+        alone = rint(v.battery, power[k], iv.dt_s, float(soc0[k]))
+        for name in ("current_a", "soc", "ocv_v", "resistance_ohm", "internal_loss_w", "stored_power_w"):
+            np.testing.assert_array_equal(getattr(stacked, name)[k], getattr(alone, name), err_msg=name)

@@ -2,9 +2,9 @@
 
 The reference is always ``qsim.simulate`` on a vehicle built by ``load_vehicle(name, overrides)``
 — the path a user takes for a single run. Tolerance 1e-12 relative: the array pass performs the
-same floating-point operations per element; the only difference allowed is the battery's
-fixed-point iteration, which stops when the *largest* change over all variants of a chunk is below
-1e-12 relative, so a variant may be iterated once more than alone.
+same floating-point operations per element, and the battery's fixed-point iteration judges each
+variant's row on its own and keeps the pass it converges at, as its run alone does
+(``tests/test_battery_rint.py`` checks that part bit for bit).
 """
 
 from __future__ import annotations
