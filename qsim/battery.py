@@ -293,7 +293,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
         disc = ocv * ocv - r * four_p
         new = two_p / (ocv + np.sqrt(np.maximum(disc, 0.0)))
         dsoc = new * c
-        soc_end = soc_start - np.cumsum(dsoc, axis=-1)
+        soc_end = soc_start - np.add.accumulate(dsoc, axis=-1)  # (np.cumsum's numbers, without its wrapper)
         soc_mid = soc_end + 0.5 * dsoc
         done = False
         if current is not None:

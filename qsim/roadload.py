@@ -84,7 +84,9 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
                            * (p.rolling_coefficient + p.rolling_coefficient_spm * v), 0.0)
     inertia = (p.mass_kg + p.rotating_mass_kg) * accel_mps2
     if level:  # no grade force: one zero array (a read-only view for stacked variants) for it and its power
-        shape = np.broadcast_shapes(np.shape(p.mass_kg), np.shape(v))
+        m_shape, shape = np.shape(p.mass_kg), np.shape(v)
+        if m_shape and m_shape != shape:  # (stacked variants' masses)
+            shape = np.broadcast_shapes(m_shape, shape)
         grade = grade_power = np.zeros(shape) if len(shape) <= 1 else np.broadcast_to(0.0, shape)
         total = aero + rolling + inertia  # (aero + rolling is never −0, so adding the zero changes no bit)
     else:
