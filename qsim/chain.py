@@ -9,7 +9,7 @@ candidate axis and keeps one per interval (:mod:`qsim.select`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,8 +17,6 @@ from numpy.typing import NDArray
 from . import accessories as acc_stage
 from . import auxiliaries as aux_stage
 from . import brakes as brake_stage
-from . import clutch as clutch_stage
-from . import engine as engine_stage
 from . import gearbox as gearbox_stage
 from . import motor as motor_stage
 from .battery import BatteryFlow, rint
@@ -30,6 +28,10 @@ from .roadload import RoadLoad, road_load
 from .select import take
 from .vehicle import Vehicle
 from .wheel import WheelFlow, wheel
+
+if TYPE_CHECKING:  # (the engine and clutch stages load with the first conventional run)
+    from . import clutch as clutch_stage
+    from . import engine as engine_stage
 
 F64 = NDArray[np.float64]
 
@@ -184,6 +186,9 @@ def _bev(veh: Vehicle, iv: Intervals, soc_init) -> Flows:
 
 def _conventional(veh: Vehicle, iv: Intervals, lv_shaft_w=None) -> Flows:
     """``lv_shaft_w(engine_speed_radps)``: a power net's alternator shaft power (qsim.power_net), W."""
+    from . import clutch as clutch_stage
+    from . import engine as engine_stage
+
     e = veh.engine
     lv = (lambda w: 0.0) if lv_shaft_w is None else lv_shaft_w
     gear_ratio, road, gearbox = candidates(veh, iv)

@@ -9,12 +9,16 @@ cycle's ``gear`` column (0 = neutral: the clutch is open).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import NDArray
 
-from .clutch import ClutchFlow
 from .cycle import Intervals
 from .errors import CycleError, OptionError
+
+if TYPE_CHECKING:
+    from .clutch import ClutchFlow
 
 F64 = NDArray[np.float64]
 

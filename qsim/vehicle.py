@@ -13,7 +13,7 @@ import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,13 +23,15 @@ from .auxiliaries import from_spec as aux_from_spec
 from .battery import CellTable, RintParams
 from .brakes import BrakeParams
 from .driveline import GearStageParams
-from .engine import EngineParams
 from .errors import MapError, QsimError, VehicleError, did_you_mean, read_text_file
 from .maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
 from .motor import MotorParams
 from .resources import resolve
 from .roadload import RoadLoadParams
 from .wheel import WheelParams
+
+if TYPE_CHECKING:  # (qsim.engine is imported where an engine is built: a battery-electric run never loads it)
+    from .engine import EngineParams
 
 FUELS = {  # LHV J/kg, density kg/L, g CO2 per g fuel (carbon mass fraction × 44/12)
     "gasoline": (42.6e6, 0.749, 3.17),  # ADVISOR fc_fuel_lhv 42600 J/g, 749 g/L; EU reference fuel 86.5 % C
@@ -614,6 +616,8 @@ def _engine_maps(path: str, mtime: float, env_path: str, env_mtime: float) -> tu
 
 
 def _engine(e: schema.Engine, base: Path) -> EngineParams:
+    from .engine import EngineParams
+
     p, m = _file(e.fuel_map, base, "engine.fuel_map")
     pe, me = _file(e.envelope, base, "engine.envelope")
     ew, tmax, _ = _envelope(pe, me, "closed_throttle_torque_nm")
