@@ -11,6 +11,7 @@ file stem); otherwise an error that lists the valid names. No extension is guess
 from __future__ import annotations
 
 import importlib.resources
+import os
 from functools import lru_cache
 from pathlib import Path
 
@@ -44,17 +45,19 @@ def resolve(name_or_path: str | Path, kind: str, base_dir: Path | None = None) -
     ``base_dir`` (for example the folder of a vehicle file) is tried for relative paths first.
     """
     text = str(name_or_path)
-    candidates = []
-    p = Path(text).expanduser()
-    if base_dir is not None and not p.is_absolute():
-        candidates.append(base_dir / p)
-    candidates.append(p)
-    for c in candidates:
-        if c.is_file():
-            return c
-    bundled = data_dir(kind) / f"{text}{KINDS[kind]}"
-    if "/" not in text and "\\" not in text and bundled.is_file():
-        return bundled
+    # (os.path rather than pathlib: a vehicle resolves three maps per build, and a sweep's plan
+    # builds hundreds of vehicles; pathlib's objects made this a fifth of a build)
+    p = os.path.expanduser(text)
+    if base_dir is not None and not os.path.isabs(p):
+        joined = os.path.join(base_dir, p)
+        if os.path.isfile(joined):
+            return Path(joined)
+    if os.path.isfile(p):
+        return Path(p)
+    if "/" not in text and "\\" not in text:
+        bundled = os.path.join(data_dir(kind), text + KINDS[kind])
+        if os.path.isfile(bundled):
+            return Path(bundled)
     names = bundled_names(kind)
     singular = kind[:-1]
     hint = did_you_mean(text, names)
