@@ -596,6 +596,9 @@ class Plan:
     probes: list[dict[int, dict[str, Any] | str]] = field(default_factory=list)
     touched_by: dict[str, tuple[int, ...]] = field(default_factory=dict)  # leaf → keys that change it
     verified: int = 0  # variants built from the file to check the composition
+    # per leaf, its value (one key touches it) or its deltas (several keys) by value index of each
+    # key: built once (the verification composes one variant at a time)
+    _tables: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def overrides(self, code: Sequence[int]) -> dict[str, Any]:
         return {k: self.values[i][int(c)] for i, (k, c) in enumerate(zip(self.keys, code))}
@@ -685,23 +688,39 @@ class Plan:
         ref = self.ref_leaves[path]
         if not keys:
             return [ref] * len(codes)
+        tables = self._tables.get(path)
+        if tables is None:
+            tables = self._tables[path] = self._leaf_tables(path, keys, ref)
+        if len(keys) == 1:
+            table = tables[0]
+            return [table[int(c)] for c in codes[:, keys[0]]]
+        total = np.full(len(codes), float(ref))
+        for k, deltas in zip(keys, tables):
+            total += np.array([deltas[int(c)] for c in codes[:, k]])
+        return list(total)
+
+    def _leaf_tables(self, path: str, keys: tuple[int, ...], ref: Any) -> list[dict[int, Any]]:
+        """For :meth:`_leaf_values`: the leaf's value by value index of its one key, or its change
+        from the reference by value index of each of its keys."""
         if len(keys) == 1:
             k = keys[0]
             table = {j: (p.get(path, ref) if isinstance(p, dict) else ref) for j, p in self.probes[k].items()}
             table[self.ref[k]] = ref
-            return [table[int(c)] for c in codes[:, k]]
-        total = np.full(len(codes), float(ref))
+            return [table]
+        out = []
         for k in keys:
             deltas = {j: float(p.get(path, ref)) - float(ref) for j, p in self.probes[k].items() if isinstance(p, dict)}
             deltas[self.ref[k]] = 0.0
-            total += np.array([deltas[int(c)] for c in codes[:, k]])
-        return list(total)
+            out.append(deltas)
+        return out
 
     def _compose(self, codes: NDArray[np.integer], index: list[int]) -> list[Group]:
         varying = list(self.touched_by)
         values = {p: self._leaf_values(p, codes) for p in varying}
         numeric = [p for p in varying if stackable(p, 0.0) and all(is_number(x) for x in values[p])]
         structural = [p for p in varying if p not in numeric]
+        if not structural:  # (every varying leaf stacks: one group, the lists as they are)
+            return [Group(template=self.ref_vehicle, index=list(index), leaves={p: list(values[p]) for p in numeric})]
         groups: dict[tuple, Group] = {}
         for r in range(len(codes)):
             lv = {p: values[p][r] for p in structural}
