@@ -84,8 +84,8 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
     return np.sum(p * dt, axis=-1)
 
 
-def _total(energy: dict[str, float | F64], lines: tuple[str, ...]) -> float | F64:
-    """The sum of those ``lines`` present in ``energy``, in the order given."""
+def sum_lines(energy: dict[str, float | F64], lines) -> float | F64:
+    """The sum of those ``lines`` present in ``energy``, in the order given (0.0 when none is)."""
     total = 0.0
     for k in lines:
         if k in energy:
@@ -96,8 +96,8 @@ def _total(energy: dict[str, float | F64], lines: tuple[str, ...]) -> float | F6
 def audit(power_w: dict[str, F64], dt_s: F64) -> Audit:
     """Integrate each line and close the balance."""
     energy = {k: integrate(v, dt_s) for k, v in power_w.items()}
-    sources = _total(energy, SOURCES)
-    sinks = _total(energy, SINKS)
+    sources = sum_lines(energy, SOURCES)
+    sinks = sum_lines(energy, SINKS)
     stored = power_w.get("battery_stored")
     if stored is not None:
         throughput = energy.get("fuel", 0.0) + integrate(np.abs(stored), dt_s)

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .audit import GROUPS, SINKS, Audit, integrate
+from .audit import GROUPS, SINKS, Audit, integrate, sum_lines
 from .chain import Flows
 from .cycle import Cycle
 from .vehicle import Vehicle
@@ -16,18 +16,6 @@ from .vehicle import Vehicle
 
 def _f(x) -> float:
     return float(np.asarray(x))
-
-
-def _groups(losses: dict[str, float]) -> dict[str, float]:
-    """The loss lines summed by group (:data:`qsim.audit.GROUPS`); a group the powertrain lacks is 0."""
-    out = {}
-    for g, ks in GROUPS.items():
-        total = 0.0
-        for k in ks:
-            if k in losses:
-                total += losses[k]
-        out[g] = total
-    return out
 
 
 @dataclass(frozen=True)
@@ -108,7 +96,7 @@ class Result:
             "regen_j": regen_j,
             "traction_j": _f(integrate(np.maximum(fl.wheel.power_w, 0.0), iv.dt_s)),
             "losses_j": losses,
-            "loss_groups_j": _groups(losses),
+            "loss_groups_j": {g: sum_lines(losses, ks) for g, ks in GROUPS.items()},  # (0 for a group it lacks)
             "sources_j": {k: _f(e[k]) for k in ("fuel", "battery_stored", "unserved") if k in e},
             "balance_residual_j": _f(self.audit.residual_j),
             "throughput_j": _f(self.audit.throughput_j),
