@@ -75,6 +75,11 @@ class Param:
     def is_distribution(self) -> bool:
         return self.kind in ("normal", "uniform")
 
+    def levels(self) -> tuple[list[Any], list[int]]:
+        """The distinct values (first occurrence first) and the position of each given value among
+        them: a grid and a sample combine the distinct values, a zip pairs the values as given."""
+        return distinct(self.values)
+
     def canonical(self) -> list:
         return [self.key, self.kind, list(self.values) if not self.is_distribution else list(self.args)]
 
@@ -115,7 +120,7 @@ def parse_spec(key: str, spec: Any) -> Param:
     if isinstance(spec, list):
         if not spec:
             raise SweepError(f"{key}: empty list of values", fix="give at least one value")
-        return Param(key, "list", tuple(_dedupe(spec)), text=json.dumps(spec))
+        return Param(key, "list", tuple(spec), text=json.dumps(spec))
     if not isinstance(spec, str):
         return Param(key, "list", (spec,), text=json.dumps(spec))
     text = spec.strip()
@@ -151,15 +156,30 @@ def parse_spec(key: str, spec: Any) -> Param:
     items = text.split(",")
     if any(not s.strip() for s in items):
         raise SweepError(f"--set {key}: empty item in the list {text!r}", fix="e.g. 1200,1400,1600")
-    return Param(key, "list", tuple(_dedupe([parse_value(s) for s in items])), text=text)
+    return Param(key, "list", tuple(parse_value(s) for s in items), text=text)
 
 
-def _dedupe(values: Sequence[Any]) -> list[Any]:
+def distinct(values: Sequence[Any]) -> tuple[list[Any], list[int]]:
+    """The distinct ``values`` in the order they first appear, and the index of each value among
+    them. Values of different types are different (``1``, ``1.0`` and ``true``). One dictionary
+    lookup a value; values that cannot be hashed (a TOML array or table) are compared one by one."""
     out: list[Any] = []
+    index: list[int] = []
+    seen: dict[tuple[type, Any], int] = {}
     for v in values:
-        if not any(type(v) is type(w) and v == w for w in out):
+        key = (type(v), v)
+        try:
+            j = seen.get(key)
+        except TypeError:  # unhashable
+            j = next((i for i, w in enumerate(out) if type(w) is type(v) and w == v), None)
+            key = None
+        if j is None:
+            j = len(out)
             out.append(v)
-    return out
+            if key is not None:
+                seen[key] = j
+        index.append(j)
+    return out, index
 
 
 def _range(key: str, start: float, stop: float, step: float) -> list[Any]:
@@ -230,7 +250,7 @@ class SweepSpec:
         if not self.params:
             return 1
         if self.mode == "grid":
-            return math.prod(len(p.values) for p in self.params)
+            return math.prod(len(p.levels()[0]) for p in self.params)
         if self.mode == "zip":
             return len(self.params[0].values)
         return int(self.samples)
@@ -250,12 +270,13 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
     k = len(spec.params)
     if k == 0:
         return [], np.zeros((1, 0), dtype=np.int64)
-    if spec.mode == "grid":
-        sizes = [len(p.values) for p in spec.params]
+    levels = [p.levels() for p in spec.params]
+    if spec.mode == "grid":  # (a value given twice is one value)
+        sizes = [len(v) for v, _ in levels]
         codes = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(s) for s in sizes], indexing="ij")], axis=1)
-        return [list(p.values) for p in spec.params], codes.astype(np.int64)
-    if spec.mode == "zip":
-        return [list(p.values) for p in spec.params], np.repeat(np.arange(n)[:, None], k, axis=1)
+        return [v for v, _ in levels], codes.astype(np.int64)
+    if spec.mode == "zip":  # the i-th value of every key, repeated values included
+        return [v for v, _ in levels], np.array([i for _, i in levels], dtype=np.int64).T
     rng = np.random.default_rng(spec.seed)
     values, cols = [], []
     for p in spec.params:
@@ -268,9 +289,10 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
         elif p.kind == "uniform":
             values.append([float(x) for x in p.args[0] + (p.args[1] - p.args[0]) * u])
             cols.append(np.arange(n))
-        else:
-            values.append(list(p.values))
-            cols.append(np.minimum((u * len(p.values)).astype(np.int64), len(p.values) - 1))
+        else:  # the distinct values, each as likely
+            v = p.levels()[0]
+            values.append(v)
+            cols.append(np.minimum((u * len(v)).astype(np.int64), len(v) - 1))
     return values, np.stack(cols, axis=1).astype(np.int64)
 
 

@@ -49,7 +49,40 @@ def test_lists_ranges_and_distributions():
     n = S.parse_set("chassis.mass_kg=normal(1500, 50)")
     assert (n.kind, n.args) == ("normal", (1500.0, 50.0))
     assert S.parse_set("chassis.mass_kg=uniform(1400,1600)").args == (1400.0, 1600.0)
-    assert S.parse_set("a.b=1,1,2").values == (1, 2)  # duplicates dropped
+    assert S.parse_set("a.b=1,1,2").values == (1, 1, 2)  # as given (a zip pairs them so)
+    assert S.parse_set("a.b=1,1,2").levels() == ([1, 2], [0, 0, 1])
+    assert S.parse_set("a.b=1,1.0,true,1").levels() == ([1, 1.0, True], [0, 1, 2, 0])  # types differ
+    assert S.distinct([[1, 2], [1, 2], [3]]) == ([[1, 2], [3]], [0, 0, 1])  # unhashable (TOML arrays)
+
+
+def test_a_value_given_twice_is_one_grid_value_and_a_zip_pair_of_its_own():
+    values, codes = S.variant_table(_spec("a.b=1,1,2", "c.d=10,20"))
+    assert values == [[1, 2], [10, 20]] and codes.tolist() == [[0, 0], [0, 1], [1, 0], [1, 1]]
+    spec = _spec("a.b=1,1,2", "c.d=10,20,20", mode="zip")
+    values, codes = S.variant_table(spec)
+    assert spec.n_variants() == 3
+    assert [[values[k][c] for k, c in enumerate(row)] for row in codes] == [[1, 10], [1, 20], [2, 20]]
+
+
+def test_distinct_looks_each_value_up_once():
+    """A zip of a design table (every value its own) must not compare each value with all the
+    earlier ones (quadratic: minutes for 100 000 values): values are compared only where their
+    hashes meet, here never."""
+    class Counted(float):
+        eq = 0
+
+        def __eq__(self, other):
+            Counted.eq += 1
+            return float(self) == float(other)
+
+        __hash__ = float.__hash__
+
+    xs = [Counted(i) for i in range(20_000)]
+    out, index = S.distinct(xs + xs[:10])
+    assert out == xs and index[-10:] == list(range(10))
+    Counted.eq = 0
+    S.distinct(xs)
+    assert Counted.eq == 0
 
 
 @pytest.mark.parametrize("item, message", [
@@ -199,6 +232,22 @@ def test_failing_variants_record_the_error_and_the_sweep_goes_on(tmp_path):
     df = _sorted(pq.read_table(out)).to_pandas()
     assert "chassis.mass_kg must be > 0" in df["error"][0] and df["error"][1:].isna().all()
     assert np.isnan(df["battery_j"][0]) and (df["battery_j"][1:] > 0).all()
+
+
+def test_zip_with_repeated_values_runs_each_pair(tmp_path):
+    """A zip whose lists repeat values (rows of a design table that share a mass) runs every row
+    with its own pair; the totals equal single runs of those vehicles."""
+    spec = _spec("chassis.mass_kg=1300,1300,1500,1300", "motor.peak_power_w=60000,80000,80000,60000", mode="zip")
+    S.run_sweep(spec, tmp_path / "z", workers=1)
+    t = _sorted(pq.read_table(tmp_path / "z")).to_pylist()
+    assert [(r["chassis.mass_kg"], r["motor.peak_power_w"]) for r in t] == [
+        (1300, 60000), (1300, 80000), (1500, 80000), (1300, 60000)]
+    cyc = qsim.load_cycle("udds")
+    for r in t:
+        v = qsim.load_vehicle(BEV, {"chassis.mass_kg": r["chassis.mass_kg"], "motor.peak_power_w": r["motor.peak_power_w"]})
+        want = qsim.simulate(v, cyc).summary()
+        assert r["battery_j"] == pytest.approx(want["battery_j"], rel=1e-9)
+    assert t[0]["battery_j"] == t[3]["battery_j"] != t[1]["battery_j"]
 
 
 def test_process_pool_equals_in_process(tmp_path):
