@@ -125,8 +125,18 @@ class RintParams:
 
     def stored_energy_j(self, soc_from: float, soc_to: float) -> float:
         """∫ OCV dQ between two SOCs (trapezoid on the table; for reporting usable energy)."""
-        s = np.linspace(soc_from, soc_to, 201)
-        return float(np.trapezoid(self.ocv_v(s), s) * self.capacity_c)
+        key = (self.cells_series, self.capacity_c, soc_from, soc_to)
+        try:  # remembered on the (immutable, shared) cell table: every vehicle built asks twice
+            memo = self.cell.__dict__.setdefault("_stored_energy", {})
+            got = memo.get(key)
+        except TypeError:  # (stacked pack sizes: arrays)
+            memo = got = None
+        if got is None:
+            s = np.linspace(soc_from, soc_to, 201)
+            got = float(np.trapezoid(self.ocv_v(s), s) * self.capacity_c)
+            if memo is not None and len(memo) < 4096:
+                memo[key] = got
+        return got
 
 
 @dataclass(frozen=True)

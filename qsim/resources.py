@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.resources
 import os
+import stat
 from functools import lru_cache
 from pathlib import Path
 
@@ -44,23 +45,38 @@ def resolve(name_or_path: str | Path, kind: str, base_dir: Path | None = None) -
 
     ``base_dir`` (for example the folder of a vehicle file) is tried for relative paths first.
     """
+    return Path(locate(name_or_path, kind, base_dir)[0])
+
+
+def locate(name_or_path: str | Path, kind: str, base_dir: Path | str | None = None) -> tuple[str, float]:
+    """:func:`resolve`'s file as a string, with its modification time (the key of the map caches).
+
+    One ``stat`` per candidate gives both whether it is a file and its time: a vehicle locates three
+    maps per build, and a sweep's plan builds hundreds of vehicles (``os`` rather than pathlib's
+    objects, which had made this a fifth of a build).
+    """
     text = str(name_or_path)
-    # (os.path rather than pathlib: a vehicle resolves three maps per build, and a sweep's plan
-    # builds hundreds of vehicles; pathlib's objects made this a fifth of a build)
     p = os.path.expanduser(text)
+    candidates = [p]
     if base_dir is not None and not os.path.isabs(p):
-        joined = os.path.join(base_dir, p)
-        if os.path.isfile(joined):
-            return Path(joined)
-    if os.path.isfile(p):
-        return Path(p)
+        candidates.insert(0, os.path.join(base_dir, p))
     if "/" not in text and "\\" not in text:
-        bundled = os.path.join(data_dir(kind), text + KINDS[kind])
-        if os.path.isfile(bundled):
-            return Path(bundled)
+        candidates.append(os.path.join(_data_dir_str(kind), text + KINDS[kind]))
+    for c in candidates:
+        try:
+            st = os.stat(c)
+        except (OSError, ValueError):  # (what os.path.isfile treats as "no file")
+            continue
+        if stat.S_ISREG(st.st_mode):
+            return str(Path(c)), st.st_mtime  # (pathlib's spelling of it, as resolve gives)
     names = bundled_names(kind)
     singular = kind[:-1]
     hint = did_you_mean(text, names)
     shown = ", ".join(names) if len(names) <= 25 else ", ".join(names[:25]) + ", …"
     fix = (hint + " " if hint else "") + f"give a path to a file or one of the bundled {kind}: {shown}"
     raise QsimError(f"no such file or bundled {singular} '{text}'", file=text, fix=fix)
+
+
+@lru_cache(maxsize=None)
+def _data_dir_str(kind: str) -> str:
+    return str(data_dir(kind))

@@ -26,7 +26,7 @@ from .driveline import GearStageParams
 from .errors import MapError, QsimError, VehicleError, did_you_mean, read_text_file
 from .maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
 from .motor import MotorParams
-from .resources import resolve
+from .resources import locate, resolve
 from .roadload import RoadLoadParams
 from .wheel import WheelParams
 
@@ -383,10 +383,9 @@ def _cell_table(path: str, mtime: float, temperature_c: float) -> CellTable:
 
 def _file(ref: str, base: Path, key: str) -> tuple[str, float]:
     try:
-        p = resolve(ref, "maps", base_dir=base)
+        return locate(ref, "maps", base_dir=base)
     except QsimError as exc:
         raise VehicleError(f"{key}: {exc.what}", fix=exc.fix) from None
-    return str(p), p.stat().st_mtime
 
 
 # --------------------------------------------------------------------------------------------
@@ -569,21 +568,30 @@ def _motor_maps(path: str, mtime: float, env_path: str, env_mtime: float, policy
             Curve(ew, tmin, y_name="min_torque_nm", source=env_path))
 
 
+@lru_cache(maxsize=128)
+def _envelope_peaks(path: str, mtime: float) -> tuple[float, float, bool]:
+    """A motor envelope's peak torque and peak power on its table points, and whether its signs
+    are right (max ≥ 0, min ≤ 0): per file, not per vehicle built."""
+    ew, tmax, tmin = _envelope(path, mtime, "min_torque_nm")
+    return tmax.max(), (tmax * ew).max(), not (np.any(tmax < 0) or np.any(tmin > 0))
+
+
 def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> MotorParams:
     inf = np.inf
     if mo.model == "map":
         p, m = _file(mo.efficiency_map, base, f"{key}.efficiency_map")
         pe, me = _file(mo.envelope, base, f"{key}.envelope")
         ew, tmax, tmin = _envelope(pe, me, "min_torque_nm")
-        if np.any(tmax < 0) or np.any(tmin > 0):
+        peak_torque, peak_power, signs_ok = _envelope_peaks(pe, me)
+        if not signs_ok:
             raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
                                fix=f"check {pe}")
         loss_map, max_torque, min_torque = _motor_maps(p, m, pe, me, mo.out_of_range)
         scale = 1.0
         if mo.peak_torque_nm is not None:
-            scale = mo.peak_torque_nm / tmax.max()
+            scale = mo.peak_torque_nm / peak_torque
         elif mo.peak_power_w is not None:
-            scale = mo.peak_power_w / (tmax * ew).max()
+            scale = mo.peak_power_w / peak_power
         return MotorParams(model="map", max_torque=max_torque, min_torque=min_torque, loss_map=loss_map,
                            torque_scale=scale, max_power_w=mo.max_power_w or inf,
                            max_regen_power_w=mo.max_regen_power_w or inf,
