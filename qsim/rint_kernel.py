@@ -223,7 +223,8 @@ def solve(power_w, dt_s, soc_start, rows, table, tol=1e-10):
     if rows.shape[0] not in (1, m):
         raise ValueError(f"{rows.shape[0]} pack rows for {m} power rows")
     dt = np.asarray(dt_s, dtype=np.float64)
-    dt = _writable(np.broadcast_to(dt, shape).reshape(m, t) if dt.ndim > 1 else np.broadcast_to(dt, (1, t)))
+    # one time grid for every row (stacked variants: (1, T)) stays one row: no (M, T) copy of it
+    dt = _writable(dt.reshape(1, t) if dt.size == t else np.broadcast_to(dt, shape).reshape(m, t))
     soc0 = _writable(soc_start).reshape(-1)
     if soc0.size not in (1, m):
         raise ValueError(f"{soc0.size} initial SOCs for {m} power rows")
