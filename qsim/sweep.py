@@ -78,7 +78,7 @@ class Param:
     def levels(self) -> tuple[list[Any], list[int]]:
         """The distinct values (first occurrence first) and the position of each given value among
         them: a grid and a sample combine the distinct values, a zip pairs the values as given."""
-        return distinct(self.values)
+        return distinct_values(self.values)
 
     def canonical(self) -> list:
         return [self.key, self.kind, list(self.values) if not self.is_distribution else list(self.args)]
@@ -159,7 +159,7 @@ def parse_spec(key: str, spec: Any) -> Param:
     return Param(key, "list", tuple(parse_value(s) for s in items), text=text)
 
 
-def distinct(values: Sequence[Any]) -> tuple[list[Any], list[int]]:
+def distinct_values(values: Sequence[Any]) -> tuple[list[Any], list[int]]:
     """The distinct ``values`` in the order they first appear, and the index of each value among
     them. Values of different types are different (``1``, ``1.0`` and ``true``). One dictionary
     lookup a value; values that cannot be hashed (a TOML array or table) are compared one by one."""

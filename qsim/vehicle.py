@@ -581,7 +581,6 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
     if mo.model == "map":
         p, m = _file(mo.efficiency_map, base, f"{key}.efficiency_map")
         pe, me = _file(mo.envelope, base, f"{key}.envelope")
-        ew, tmax, tmin = _envelope(pe, me, "min_torque_nm")
         peak_torque, peak_power, signs_ok = _envelope_peaks(pe, me)
         if not signs_ok:
             raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
@@ -595,7 +594,7 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
         return MotorParams(model="map", max_torque=max_torque, min_torque=min_torque, loss_map=loss_map,
                            torque_scale=scale, max_power_w=mo.max_power_w or inf,
                            max_regen_power_w=mo.max_regen_power_w or inf,
-                           max_speed_radps=mo.max_speed_radps or float(ew[-1]))
+                           max_speed_radps=mo.max_speed_radps or float(max_torque.x[-1]))
     if mo.model == "loss_model":
         w = np.array([0.0, mo.max_speed_radps])
         return MotorParams(model="loss_model", max_torque=Curve(w, np.full(2, mo.max_torque_nm)),

@@ -52,7 +52,7 @@ def test_lists_ranges_and_distributions():
     assert S.parse_set("a.b=1,1,2").values == (1, 1, 2)  # as given (a zip pairs them so)
     assert S.parse_set("a.b=1,1,2").levels() == ([1, 2], [0, 0, 1])
     assert S.parse_set("a.b=1,1.0,true,1").levels() == ([1, 1.0, True], [0, 1, 2, 0])  # types differ
-    assert S.distinct([[1, 2], [1, 2], [3]]) == ([[1, 2], [3]], [0, 0, 1])  # unhashable (TOML arrays)
+    assert S.distinct_values([[1, 2], [1, 2], [3]]) == ([[1, 2], [3]], [0, 0, 1])  # unhashable (TOML arrays)
 
 
 def test_a_value_given_twice_is_one_grid_value_and_a_zip_pair_of_its_own():
@@ -64,7 +64,7 @@ def test_a_value_given_twice_is_one_grid_value_and_a_zip_pair_of_its_own():
     assert [[values[k][c] for k, c in enumerate(row)] for row in codes] == [[1, 10], [1, 20], [2, 20]]
 
 
-def test_distinct_looks_each_value_up_once():
+def test_distinct_values_looks_each_value_up_once():
     """A zip of a design table (every value its own) must not compare each value with all the
     earlier ones (quadratic: minutes for 100 000 values): values are compared only where their
     hashes meet, here never."""
@@ -78,10 +78,10 @@ def test_distinct_looks_each_value_up_once():
         __hash__ = float.__hash__
 
     xs = [Counted(i) for i in range(20_000)]
-    out, index = S.distinct(xs + xs[:10])
+    out, index = S.distinct_values(xs + xs[:10])
     assert out == xs and index[-10:] == list(range(10))
     Counted.eq = 0
-    S.distinct(xs)
+    S.distinct_values(xs)
     assert Counted.eq == 0
 
 
