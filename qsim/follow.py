@@ -97,7 +97,8 @@ def follow(vehicle, cycle: Cycle, flows: Flows, soc_init) -> tuple[Cycle, Flows,
     lag = (cycle.time_s - t_p)[rejoins] if rejoins else np.zeros(1)
     slower = (v[1:] < v_target[1:] - 1e-6) | missed
     lim = flows.limits
-    counts = {name: int(np.count_nonzero(lim.limiting == k)) for k, name in enumerate(lim.names)}
+    first = lim.limiting  # (a property: computed once here, not once per name)
+    counts = {name: int(np.count_nonzero(first == k)) for k, name in enumerate(lim.names)}
     info = {"distance_lost_m": float(d_p[-1] - d_a[-1]), "time_lost_s": float(max(lag.max(), 0.0)),
             "achieved_distance_m": float(d_a[-1]),
             # the trace-miss figures describe the prescribed trace, which the vehicle could not follow

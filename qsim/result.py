@@ -68,7 +68,8 @@ class Result:
             shortfall = lim.shortfall_w
             worst = int(np.argmax(shortfall))
             worst_w = _f(shortfall[worst])
-            counts = {n: int(np.count_nonzero(lim.limiting == i)) for i, n in enumerate(lim.names)}
+            first = lim.limiting  # (a property: computed once here, not once per name)
+            counts = {n: int(np.count_nonzero(first == i)) for i, n in enumerate(lim.names)}
             limiting = max(counts, key=counts.get)
         losses = self.losses()
         out: dict[str, Any] = {
