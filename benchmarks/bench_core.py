@@ -4,7 +4,7 @@
 
 In-process timing covers `qsim.simulate(vehicle, cycle)` with the vehicle and cycle already loaded
 (discretisation, chain, audit; the summary dict is built too) — the same scope as FASTSim's
-`SimDrive.run()` timed by `benchmarks.peer_fastsim.time_runs` — with both battery solvers, and all
+`SimDrive.run()` timed by `benchmarks.peer_fastsim.time_runs` — array and compiled (`QSIM_KERNELS=numba`), and all
 runs interleaved so that the medians and ratios see the same (drifting) machine. FASTSim 3 runs its bundled Renault
 Zoe (battery-electric) and Ford Fusion (conventional) on the same trace. Cold start is the wall time
 of a fresh `python -m qsim run ...` process (qsim's bytecode compiled first, as `pip install` does),
@@ -53,7 +53,7 @@ def _vehicle(name: str):
 
 
 def interleaved(pairs, cycle: str, repeats: int, blocks: int = 30) -> dict:
-    """Medians of qsim runs (array and, if numba is installed, compiled battery solver) taken in
+    """Medians of qsim runs (array and, if numba is installed, compiled solvers) taken in
     ``blocks`` interleaved rounds — ``repeats // blocks`` runs per vehicle and solver each, the
     solvers alternating — so that both solvers see the same machine (this shared VM's speed drifts by
     up to 2× within seconds); FASTSim's runs (15 consecutive ones per peer vehicle right before and
@@ -122,8 +122,9 @@ def main(argv=None) -> int:
     pairs = [("compact_bev", "zoe"), ("bolt_ev_coastdown", "zoe"), ("midsize_conventional", "fusion"),
              (SCHEDULED, "fusion")]
     med = interleaved(pairs, args.cycle, args.repeats)
-    print(f"One {args.cycle} run in-process: qsim with the array battery solver (the default) and the compiled "
-          f"one (QSIM_KERNELS=numba, needs qsim[fast]; the conventional car has no traction battery), "
+    print(f"One {args.cycle} run in-process: qsim with its array passes (the default) and compiled "
+          f"(QSIM_KERNELS=numba, needs qsim[fast]: the battery's SOC solver; the conventional car's min_fuel "
+          f"gear choice, qsim.gear_kernel), "
           f"{args.repeats} runs each, interleaved; FASTSim {peer_fastsim.fastsim_version()}, 15 runs before and "
           f"15 after; medians:")
     print(f"{'qsim vehicle':28s} {'array ms':>9s} {'compiled ms':>12s}   {'FASTSim vehicle':16s} {'FASTSim ms':>10s} "
@@ -139,13 +140,17 @@ def main(argv=None) -> int:
         # the machine's speed drifts (up to 2×): the issue measured FASTSim at about 52 ms (Zoe) and
         # 16 ms (Fusion), so the target is also read as the ratio to FASTSim in this same run
         for ours, peer in (("compact_bev", "zoe"), ("midsize_conventional", "fusion")):
-            q, p = med[(ours, "numpy")], med.get(peer)
-            line = f"target ≤ {TARGET_RUN_S * 1e3:.0f} ms, {ours}: {q * 1e3:.3f} ms, {'met' if q <= TARGET_RUN_S else 'NOT met'}"
-            if p:
-                need = ISSUE_FASTSIM_S[peer] / TARGET_RUN_S
-                line += (f"; as a ratio (FASTSim {peer} {ISSUE_FASTSIM_S[peer] * 1e3:.0f} ms when the target was set: "
-                         f"≥ {need:.0f}× needed) {p / q:.1f}×, {'met' if p / q >= need else 'NOT met'}")
-            print(line)
+            for solver, label in (("numpy", "array"), ("numba", "compiled")):
+                q, p = med.get((ours, solver)), med.get(peer)
+                if q is None:
+                    continue
+                line = (f"target ≤ {TARGET_RUN_S * 1e3:.0f} ms, {ours} ({label}): {q * 1e3:.3f} ms, "
+                        f"{'met' if q <= TARGET_RUN_S else 'NOT met'}")
+                if p:
+                    need = ISSUE_FASTSIM_S[peer] / TARGET_RUN_S
+                    line += (f"; as a ratio (FASTSim {peer} {ISSUE_FASTSIM_S[peer] * 1e3:.0f} ms when the target was "
+                             f"set: ≥ {need:.0f}× needed) {p / q:.1f}×, {'met' if p / q >= need else 'NOT met'}")
+                print(line)
     print()
     # what an installed qsim starts from: `pip install` compiles the package's bytecode. Python
     # writes it itself on a first import, but not with PYTHONDONTWRITEBYTECODE set (as in some CI

@@ -19,6 +19,7 @@ from . import accessories as acc_stage
 from . import auxiliaries as aux_stage
 from . import brakes as brake_stage
 from . import gearbox as gearbox_stage
+from . import kernels
 from . import motor as motor_stage
 from .battery import BatteryFlow, rint
 from .cycle import Intervals
@@ -26,7 +27,7 @@ from .driveline import gear_stage, wheel_torque_limit
 from .errors import OptionError
 from .feasibility import Limits, limits_bev, limits_conventional
 from .roadload import RoadLoad, road_load
-from .select import take
+from .select import take, with_fields
 from .vehicle import Vehicle
 from .wheel import WheelFlow, wheel
 
@@ -121,9 +122,12 @@ def in_gear(veh: Vehicle, gear_index: NDArray[np.intp]):
     the candidate pass, so the same bits."""
     ratio = veh.gear_ratios[gear_index]
     rot = veh.road.rotating_mass_kg
-    road = replace(veh.road, rotating_mass_kg=np.asarray(rot)[gear_index]) if np.ndim(rot) else veh.road
-    eff = veh.gearbox.efficiency
-    gearbox = replace(veh.gearbox, efficiency=np.asarray(eff)[gear_index]) if np.ndim(eff) else veh.gearbox
+    road = with_fields(veh.road, rotating_mass_kg=np.asarray(rot)[gear_index]) if np.ndim(rot) else veh.road
+    eff = np.asarray(veh.gearbox.efficiency)
+    if eff.ndim and np.all(eff == eff.flat[0]):  # one efficiency for every gear: the same quotients
+        gearbox = with_fields(veh.gearbox, efficiency=float(eff.flat[0]))
+    else:
+        gearbox = with_fields(veh.gearbox, efficiency=eff[gear_index]) if eff.ndim else veh.gearbox
     return ratio, road, gearbox
 
 
@@ -217,6 +221,11 @@ def _conventional(veh: Vehicle, iv: Intervals, lv_shaft_w=None) -> Flows:
     e = veh.engine
     lv = (lambda w: 0.0) if lv_shaft_w is None else lv_shaft_w
     known, gear_ratio, road, gearbox = _gears(veh, iv)  # known: None when the gears are candidates
+    if known is None and lv_shaft_w is None:  # min_fuel: the compiled choice, if on, fixes the gears first
+        chooser = kernels.gear_chooser()
+        chosen = None if chooser is None else chooser(veh, iv)
+        if chosen is not None:
+            known, (gear_ratio, road, gearbox) = chosen, in_gear(veh, chosen)
     rl, wh = _road_and_wheel(veh, road, iv)
     w_gb = wh.speed_radps * veh.final_drive_ratio * gear_ratio
     standstill = iv.speed_mps <= 0.0
@@ -252,7 +261,8 @@ def _conventional(veh: Vehicle, iv: Intervals, lv_shaft_w=None) -> Flows:
                                    shape=shape)
         rl, wh, br, fd, gb, cl, ef, acc, aux = take((rl, wh, br, fd, gb, cl, ef, acc, aux), idx, shape)
     else:
-        idx = np.broadcast_to(known, np.broadcast_shapes(np.shape(ef.fuel_rate_gps), np.shape(rl.total_force_n)))
+        full = np.broadcast_shapes(np.shape(ef.fuel_rate_gps), np.shape(rl.total_force_n))
+        idx = known if np.shape(known) == full else np.broadcast_to(known, full)
     stall = gearbox_stage.stalled(cl, idx)  # below idle in a gear other than first, in the gears kept
     _, aux_alternator_w = aux_stage.engine_fed(aux, veh.accessories.alternator_efficiency)
     # with the clutch open the wheels still turn the driveline: its losses are covered first by the

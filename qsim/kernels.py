@@ -1,18 +1,21 @@
-"""Which solver the battery's sequential state uses: vectorised array passes, or compiled step by step.
+"""Which solvers the sequential and the searching parts use: vectorised array passes, or compiled loops.
 
 Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-10 tolerance): the
 array fixed point of :func:`qsim.battery.rint` (numpy only) and the compiled loop of
-:mod:`qsim.rint_kernel` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. The
-compiled one has a start-up cost, though: importing numba and loading the machine code takes about
-1.4 s per process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
+:mod:`qsim.rint_kernel` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. A
+conventional car's ``min_fuel`` gear choice likewise has two: the array pass over every gear
+(:func:`qsim.chain._conventional`) and the compiled choice of :mod:`qsim.gear_kernel`, which picks the
+same gears (the run is then the same to the bit) in about a third of the time. The compiled ones
+have a start-up cost, though: importing numba and loading the machine code takes about 1.4 s per
+process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
 
 ``QSIM_KERNELS`` (environment)
-    ``auto`` (default): the array solver, except in a sweep (``qsim sweep``, :func:`qsim.sweep.run_sweep`)
+    ``auto`` (default): the array passes, except in a sweep (``qsim sweep``, :func:`qsim.sweep.run_sweep`)
     of at least :data:`AUTO_MIN_INTERVALS` variant-intervals (a series hybrid's:
     :data:`AUTO_MIN_INTERVALS_SERIES`) when numba is installed;
-    ``numba``: always the compiled solver (an error if numba is missing) — for your own loops of
+    ``numba``: always the compiled solvers (an error if numba is missing) — for your own loops of
     in-process runs, and what ``benchmarks/`` measures as "compiled";
-    ``numpy``: always the array solver.
+    ``numpy``: always the array passes.
 
 A sweep decides once (:func:`for_sweep`) and hands its choice to its workers in the sweep context,
 so worker processes need no environment of their own.
@@ -47,14 +50,14 @@ def mode() -> str:
     return m
 
 
-@functools.lru_cache(maxsize=1)
-def _compiled():
-    """(the compiled module :mod:`qsim.rint_kernel` or None, why not) — tried once per process."""
+@functools.lru_cache(maxsize=None)
+def _compiled(name: str = "rint_kernel"):
+    """(the compiled module ``qsim.<name>`` or None, why not) — tried once per process."""
     try:
-        from . import rint_kernel
+        mod = importlib.import_module(f"{__package__}.{name}")
     except Exception as exc:  # numba missing, or it cannot compile or cache here (read-only install)
         return None, f"{type(exc).__name__}: {exc}"
-    return rint_kernel, ""
+    return mod, ""
 
 
 def available() -> bool:
@@ -64,12 +67,13 @@ def available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def _module():
-    """:mod:`qsim.rint_kernel` when the compiled solver is to be used now, else ``None``."""
+def _module(name: str = "rint_kernel"):
+    """``qsim.<name>`` (:mod:`qsim.rint_kernel`, :mod:`qsim.gear_kernel`) when the compiled solvers
+    are to be used now, else ``None``."""
     m = mode()
     if m == "numpy" or (m == "auto" and not _active.get()):
         return None
-    mod, why = _compiled()
+    mod, why = _compiled(name)
     if mod is None and m == "numba":
         raise OptionError(f"QSIM_KERNELS=numba but the compiled solver cannot be loaded ({why})",
                           fix="pip install 'qsim[fast]' or unset QSIM_KERNELS; with numba installed, set "
@@ -89,6 +93,13 @@ def rule_solver():
     :mod:`qsim.strategy_rules`. Chosen with the battery solver: the same switch."""
     mod = _module()
     return None if mod is None else mod.hysteresis
+
+
+def gear_chooser():
+    """The compiled ``min_fuel`` gear choice of a conventional car (:func:`qsim.gear_kernel.choose`),
+    or ``None`` for the array pass over every gear. Chosen with the battery solver: the same switch."""
+    mod = _module("gear_kernel")
+    return None if mod is None else mod.choose
 
 
 def for_sweep(n_intervals: int, series: bool = False) -> str:

@@ -26,6 +26,17 @@ def _layout(cls: type) -> tuple[tuple[str, ...], bool]:
     return got
 
 
+def with_fields(obj, **changes):
+    """``dataclasses.replace(obj, **changes)`` for a flow or parameter dataclass, filled directly
+    where its class allows it (:func:`_layout`): several times faster than its ``__init__``."""
+    if not _layout(type(obj))[1]:
+        return dataclasses.replace(obj, **changes)
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    new.__dict__.update(changes)
+    return new
+
+
 def take(flows, index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple:
     """Copies of the dataclasses ``flows`` (a sequence; ``None`` entries pass through) with each array
     field reduced to the candidates in ``index``.

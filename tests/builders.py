@@ -183,6 +183,18 @@ def conventional_file(folder: Path, changes: dict[str, Any] | None = None, engin
     return write_toml(folder / name, merge(CONV_BASE, changes))
 
 
+# ------------------------------------------------------------------------------------- results
+
+
+def assert_same_run(a, b) -> None:
+    """Two :class:`qsim.Result` are the same run to the bit: every time-series column and the summary."""
+    ta, tb = a.timeseries_arrays(), b.timeseries_arrays()
+    assert ta.keys() == tb.keys()
+    for k in ta:
+        np.testing.assert_array_equal(np.broadcast_to(ta[k], np.shape(tb[k])), tb[k], err_msg=k)
+    assert a.summary() == b.summary()
+
+
 # ------------------------------------------------------------------------------------- cycles
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import qsim
-from builders import G, bev_file, cycle
+from builders import G, assert_same_run, bev_file, cycle
 from qsim.audit import SINKS, SOURCES
 from qsim.resources import bundled_names
 
@@ -337,14 +337,6 @@ def _geared(name, tmp_path):
     return qsim.load_vehicle(name) if name != "two_speed_bev" else qsim.load_vehicle(bev_file(tmp_path, GEARED_BEV))
 
 
-def _same_run(a, b):
-    ta, tb = a.timeseries_arrays(), b.timeseries_arrays()
-    assert ta.keys() == tb.keys()
-    for k in ta:
-        np.testing.assert_array_equal(np.broadcast_to(ta[k], np.shape(tb[k])), tb[k], err_msg=k)
-    assert a.summary() == b.summary()
-
-
 @pytest.mark.parametrize("name", ["midsize_conventional", "midsize_conventional_powernet", "two_speed_bev"])
 @pytest.mark.parametrize("cycle_name", ["udds", "us06", "wltc_class3b"])
 def test_a_gear_column_of_the_chosen_gears_reproduces_the_min_fuel_run(name, cycle_name, tmp_path, monkeypatch):
@@ -366,7 +358,7 @@ def test_a_gear_column_of_the_chosen_gears_reproduces_the_min_fuel_run(name, cyc
 
     monkeypatch.setattr(chain, "take", no_candidates)
     prescribed = qsim.simulate(veh, replace(cyc, gear=np.concatenate(([g[0]], g)).astype(np.int64)))
-    _same_run(prescribed, chosen)
+    assert_same_run(prescribed, chosen)
 
 
 def test_a_shift_schedule_equals_its_gears_as_a_gear_column(tmp_path):
@@ -382,7 +374,7 @@ def test_a_shift_schedule_equals_its_gears_as_a_gear_column(tmp_path):
     g = np.asarray(sched.flows.gear)
     np.testing.assert_array_equal(g, 1 + (sched.flows.intervals.speed_mps[:, None] >= up).sum(axis=1))
     col = qsim.simulate(base, replace(cyc, gear=np.concatenate(([1], g)).astype(np.int64)))
-    _same_run(col, sched)
+    assert_same_run(col, sched)
     assert sched.summary()["fuel_j"] > chosen_fuel(base, cyc)  # min_fuel is the cheapest choice per interval
 
 
