@@ -3,7 +3,7 @@
 ``gearbox.shift = "min_fuel"`` keeps, per interval, the feasible gear of least fuel. The array chain
 (:func:`qsim.chain._conventional`) finds it by evaluating every stage for every gear on a leading
 candidate axis, choosing (:func:`qsim.gearbox.choose`) and then gathering the chosen gear's row of
-every flow (:func:`qsim.select.take`): five gears cost some three times one gear. This module only
+every flow (:func:`qsim.select.take`): five gears cost about twice one gear. This module only
 *chooses*: one compiled pass over intervals × gears computes what the choice needs — the engine's
 fuel rate, its torque and speed limits, a stalling clutch, the adhesion limit — and returns the gear
 index per interval. The chain then evaluates that gear alone with its array stages, as it does for a
@@ -31,6 +31,7 @@ import numba
 import numpy as np
 
 from .driveline import _direct
+from .maps import _uniform_step
 from .roadload import GRAVITY_MPS2
 
 
@@ -100,8 +101,8 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
     anyway, is +∞).
 
     ``level``: no grade anywhere; ``road``: (coastdown?, aero factor ½ρC_dA or C, A, B, m·g, c_r0, c_r1, m);
-    ``wheel``: (r, adhesion?, adhesion limit); ``fd``: (ratio, η, spin W, direct?); ``gb``: (η is
-    per gear?, η, spin W); ``brake``: (share, v_min); ``eng``: (idle, launch, accessory shaft W on,
+    ``wheel``: (r, adhesion?, adhesion limit); ``fd``: (ratio, η, spin W, direct?); ``gb_eff``: η per
+    gear, or one for all; ``gb``: (η of the first gear, spin W); ``brake``: (share, v_min); ``eng``: (idle, launch, accessory shaft W on,
     off, torque scale, idle fuel?, idle fuel g/s, fuel cut?, stop at standstill?, max speed,
     clipped map?, shared axis?, curves held (extrapolating map)?).
     """
@@ -110,7 +111,7 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
     coastdown, k_aero, cd_a, cd_b, mg, cr0, cr1, mass = road
     radius, has_adhesion, adhesion_n = wheel
     fd_ratio, fd_eta, fd_spin, fd_direct = fd
-    _, gb_eta0, gb_spin = gb
+    gb_eta0, gb_spin = gb
     share, v_min = brake
     idle, w_launch, acc_on, acc_off, scale, has_idle_rate, idle_rate, fuel_cut, stop, w_max, clipped, shared, hold = eng
     w_close = max(idle, w_launch)
@@ -125,11 +126,10 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
         v = speed[k]
         v_air = v + wind[k]
         moving = v > 0.0
+        aero = k_aero * v_air * abs(v_air)  # (k_aero: ½ρC_dA, or the coast-down C)
         if coastdown:
-            aero = k_aero * v_air * abs(v_air)
             rolling = (cd_a + cd_b * v) * grade_cos[k] if moving else 0.0
         else:
-            aero = k_aero * v_air * abs(v_air)
             rolling = (mg * grade_cos[k]) * ((cr0 + cr1 * v) if moving else 0.0)
         resist[k] = aero + rolling if level else aero + rolling + mg * grade_sin[k]
         w_wheel[k] = v / radius
@@ -264,8 +264,6 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
 
 def _step(axis) -> float:
     """A curve axis's step if uniform (a guess for the segment search; exactness does not depend on it), else 0."""
-    from .maps import _uniform_step
-
     return float(_uniform_step(np.asarray(axis, dtype=float)) or 0.0) if np.size(axis) > 1 else 0.0
 
 
@@ -324,7 +322,7 @@ def _vehicle_arguments(veh):
     gb_eff = np.atleast_1d(np.asarray(gb.efficiency, dtype=float))
     if gb_eff.size not in (1, n_g):
         return None
-    gb_args = (gb_eff.size > 1, float(gb_eff[0]), float(gb.spin_loss_w))
+    gb_args = (float(gb_eff[0]), float(gb.spin_loss_w))
     el, mech, eta_alt = acc.electrical_power_w, acc.mechanical_power_w, acc.alternator_efficiency
     acc_on = mech + el / eta_alt  # qsim.accessories.engine_driven's shaft power, engine on and off
     acc_off = 0.0 + 0.0 / eta_alt
