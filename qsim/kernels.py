@@ -5,7 +5,8 @@ array fixed point of :func:`qsim.battery.rint` (numpy only) and the compiled loo
 :mod:`qsim.rint_kernel` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. A
 conventional car's ``min_fuel`` gear choice likewise has two: the array pass over every gear
 (:func:`qsim.chain._conventional`) and the compiled choice of :mod:`qsim.gear_kernel`, which picks the
-same gears (the run is then the same to the bit) in about a third of the time. The compiled ones
+same gears (the run is then the same to the bit): a UDDS run in about two thirds of the time
+(``benchmarks/bench_core.py``: 0.93–1.00 against 1.43–1.54 ms). The compiled ones
 have a start-up cost, though: importing numba and loading the machine code takes about 1.4 s per
 process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
 

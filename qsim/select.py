@@ -55,7 +55,7 @@ def take(flows, index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple:
         if flow is None:
             out.append(None)
             continue
-        names, direct = _layout(type(flow))
+        names = _layout(type(flow))[0]
         values = {}
         for name in names:
             v = getattr(flow, name)
@@ -70,10 +70,5 @@ def take(flows, index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple:
                     flat = index * rest + np.arange(rest).reshape(shape[1:])
                 full = np.broadcast_to(v, shape) if v.shape != shape else v
                 values[name] = done[id(v)] = full.take(flat)  # (ndarray.take: the fastest gather here)
-        if direct:
-            new = object.__new__(type(flow))
-            new.__dict__.update(values)
-        else:
-            new = type(flow)(**values)
-        out.append(new)
+        out.append(with_fields(flow, **values))
     return tuple(out)
