@@ -208,6 +208,8 @@ def _bev(veh: Vehicle, iv: Intervals, soc_init) -> Flows:
     if hasattr(bat, "polarisation_power_w"):
         power["battery_polarisation"] = bat.polarisation_power_w
     power.update(aux_stage.audit_lines(aux))
+    if np.size(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
+        power["geared_inertia"] = rl.geared_inertia_power_w  # (qsim.roadload; the kinetic line excludes them)
     return Flows(intervals=iv, road=rl, wheel=wh, brakes=br, final_drive=fd, gearbox=gb, gear=side["gear"],
                  accessories=acc, limits=limits, power_w=power, motor=mf, battery=bat,
                  extra={"auxiliaries": aux} if aux is not None else {})

@@ -125,6 +125,8 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     if hasattr(bat, "polarisation_power_w"):
         power["battery_polarisation"] = bat.polarisation_power_w
     power.update(aux_stage.audit_lines(aux))
+    if np.size(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
+        power["geared_inertia"] = rl.geared_inertia_power_w  # (qsim.roadload; the kinetic line excludes them)
     extra: dict[str, Any] = {
         "decision": dec, "genset": gs, "genset_line": veh.genset.line,
         # the engine's operating line for plots and the Parquet metadata (qsim.plots, qsim.output)

@@ -380,3 +380,13 @@ def test_a_shift_schedule_equals_its_gears_as_a_gear_column(tmp_path):
 
 def chosen_fuel(veh, cyc):
     return qsim.simulate(veh, cyc).summary()["fuel_j"]
+
+
+@pytest.mark.parametrize("cycle_name", ["udds", "us06"])
+def test_a_multi_gear_electric_drive_closes_its_balance_with_a_geared_inertia_line(cycle_name):
+    """Rotating parts behind a gearbox of several gears have their own audit line (the kinetic line
+    excludes them); without it a two-speed BEV's balance missed ~35 kJ on UDDS (0.4 % of throughput)."""
+    veh = qsim.load_vehicle("compact_bev", {"gearbox": {"ratios": [2.2, 1.0]}})
+    s = qsim.simulate(veh, cycle_name).summary()
+    assert "geared_inertia" in s["losses_j"] and s["losses_j"]["geared_inertia"] != 0.0
+    assert abs(s["balance_residual_j"]) < 1e-12 * s["throughput_j"]
