@@ -96,12 +96,18 @@ def sum_lines(energy: dict[str, float | F64], lines) -> float | F64:
 def audit(power_w: dict[str, F64], dt_s: F64) -> Audit:
     """Integrate each line and close the balance."""
     energy = {k: integrate(v, dt_s) for k, v in power_w.items()}
+    stored = power_w.get("battery_stored")
+    return balance(energy, None if stored is None else integrate(np.abs(stored), dt_s), power_w)
+
+
+def balance(energy: dict[str, float | F64], stored_magnitude_j: float | F64 | None = None,
+          power_w: dict[str, F64] | None = None) -> Audit:
+    """The balance of the lines' energies: sources, sinks, residual, and the throughput (fuel plus
+    ``stored_magnitude_j``, the integral of the battery's |stored power|, where there is a battery)."""
     sources = sum_lines(energy, SOURCES)
     sinks = sum_lines(energy, SINKS)
-    stored = power_w.get("battery_stored")
-    if stored is not None:
-        throughput = energy.get("fuel", 0.0) + integrate(np.abs(stored), dt_s)
-    else:
-        throughput = energy.get("fuel", 0.0)
-    return Audit(power_w=power_w, energy_j=energy, sources_j=sources, sinks_j=sinks,
+    throughput = energy.get("fuel", 0.0)
+    if stored_magnitude_j is not None:
+        throughput = throughput + stored_magnitude_j
+    return Audit(power_w={} if power_w is None else power_w, energy_j=energy, sources_j=sources, sinks_j=sinks,
                  residual_j=sources - sinks, throughput_j=throughput)

@@ -110,8 +110,9 @@ class Pool(Executor):
 
         if sys.platform.startswith("linux"):
             mpc = mp.get_context("forkserver")
-            # the compiled battery solver, when the sweep uses it, loads once in the server
-            compiled = ["qsim.rint_kernel"] if getattr(ctx, "kernels", "numpy") == "numba" else []
+            # the compiled solvers, when the sweep uses them, load once in the server
+            compiled = (["qsim.rint_kernel", "qsim.bev_kernel"] if getattr(ctx, "kernels", "numpy") == "numba"
+                        else [])
             mpc.set_forkserver_preload(["qsim.sweep", *compiled])
         else:
             mpc = mp.get_context("spawn")

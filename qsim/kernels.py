@@ -103,6 +103,12 @@ def gear_chooser():
     return None if mod is None else mod.choose
 
 
+def bev_totals():
+    """The compiled totals of stacked battery-electric variants (:mod:`qsim.bev_kernel`, for
+    :func:`qsim.variants.evaluate_group`), or ``None`` for the array passes. The same switch."""
+    return _module("bev_kernel")
+
+
 def for_sweep(n_intervals: int, series: bool = False) -> str:
     """The solver a sweep of ``n_intervals`` variant-intervals (variants × cycle intervals) uses:
     ``"numba"`` or ``"numpy"`` (see the module docstring); ``series``: of a series hybrid (whose

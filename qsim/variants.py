@@ -41,9 +41,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .audit import GROUPS, SINKS, SOURCES, Audit, audit, integrate
+from .audit import GROUPS, SINKS, SOURCES, Audit, audit, balance, integrate
 from .chain import Flows, evaluate
 from .cycle import Cycle, Intervals, discretise
+from . import kernels
 from .errors import QsimError
 from .vehicle import Vehicle, copy_tree, load_vehicle, set_dotted, validate_spec
 
@@ -75,6 +76,8 @@ VECTORISED_POWERTRAINS = frozenset({"bev", "conventional"})
 #: the chain's passes got fewer, 36 ran 3–8 % faster than 23 and 48, array and compiled battery
 #: solvers alike). It also bounds the memory of a sweep of any size (about 22 MB of arrays per pass).
 CHUNK_ELEMENTS = 50_000
+#: Variants per call of the compiled totals (:mod:`qsim.bev_kernel`), which keeps only their totals.
+COMPILED_CHUNK = 2048
 
 #: Relative tolerance of the check that composed leaves equal built ones (round-off only).
 COMPOSE_RTOL = 1e-12
@@ -302,14 +305,61 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
     """
     iv = flows.intervals
     dt = iv.dt_s
-    e = au.energy_j
     km = cycle.distance_m / 1000.0
-    nan = np.full(n, np.nan)
     zero = np.zeros(n)
 
     def tot(power) -> np.ndarray:
         return _col(integrate(power, dt), n)
 
+    part: dict[str, Any] = {"fuel_g": tot(flows.engine.fuel_rate_gps) if flows.engine is not None else None}
+    fuel_j = _col(au.energy_j["fuel"], n) if "fuel" in au.energy_j else zero
+    part["hybrid"] = _hybrid_columns(flows, batch, fuel_j, km, n)
+    if flows.battery is not None:
+        b = flows.battery
+        part.update(battery_j=tot(b.chemical_power_w), battery_terminal_j=tot(b.terminal_power_w),
+                    soc_start=_col(b.soc_start, n), soc_end=_col(np.asarray(b.soc)[..., -1], n))
+    part["regen_j"] = tot(np.maximum(-flows.motor.mech_power_w, 0.0)) if flows.motor is not None else zero
+    part["traction_j"] = tot(np.maximum(flows.wheel.power_w, 0.0))
+    part["trace_miss"] = _trace_miss(flows, n)
+    return _assemble(part, au, batch, cycle, n)
+
+
+def _trace_miss(flows: Flows, n: int) -> dict[str, np.ndarray]:
+    """The trace-miss columns of :func:`summaries` (see there)."""
+    iv = flows.intervals
+    lim = flows.limits
+    missed = np.broadcast_to(lim.missed, (n, iv.n))
+    any_miss = missed.any(axis=-1)
+    if not any_miss.any():
+        return _trace_met(n)
+    out: dict[str, np.ndarray] = {"trace_miss_s": integrate(missed, iv.dt_s),
+                                  "trace_miss_intervals": np.count_nonzero(missed, axis=-1).astype(np.int64)}
+    shortfall = np.broadcast_to(lim.shortfall_w, (n, iv.n))
+    worst = np.argmax(shortfall, axis=-1)
+    rows = np.arange(n)
+    out["trace_miss_worst_shortfall_w"] = np.where(any_miss, shortfall[rows, worst], 0.0)
+    out["trace_miss_worst_time_s"] = np.where(any_miss, np.broadcast_to(iv.time_s, (n, iv.n))[rows, worst], np.nan)
+    limiting = np.broadcast_to(lim.limiting, (n, iv.n))
+    counts = np.stack([np.count_nonzero(limiting == i, axis=-1) for i in range(len(lim.names))], axis=-1)
+    names = np.array(lim.names, dtype=object)
+    out["trace_miss_limit"] = np.where(any_miss, names[np.argmax(counts, axis=-1)], None)
+    return out
+
+
+def _trace_met(n: int) -> dict[str, np.ndarray]:
+    """The trace-miss columns of ``n`` variants that meet the trace."""
+    return {"trace_miss_s": np.zeros(n), "trace_miss_intervals": np.zeros(n, dtype=np.int64),
+            "trace_miss_worst_shortfall_w": np.zeros(n), "trace_miss_worst_time_s": np.full(n, np.nan),
+            "trace_miss_limit": np.full(n, None, dtype=object)}
+
+
+def _assemble(part: dict[str, Any], au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> dict[str, np.ndarray]:
+    """The columns of :func:`summaries` from the audit and the flows' totals ``part`` (fuel mass or
+    None, hybrid columns, battery totals where there is a battery, regeneration, traction, trace miss)."""
+    e = au.energy_j
+    km = cycle.distance_m / 1000.0
+    nan = np.full(n, np.nan)
+    zero = np.zeros(n)
     out: dict[str, np.ndarray] = {
         "duration_s": np.full(n, cycle.duration_s),
         "distance_m": np.full(n, cycle.distance_m),
@@ -317,51 +367,23 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
     }
     fuel_j = _col(e["fuel"], n) if "fuel" in e else zero
     fuel_g = fuel_l = co2_g = zero
-    if flows.engine is not None:
-        fuel_g = tot(flows.engine.fuel_rate_gps)
+    if part["fuel_g"] is not None:
+        fuel_g = part["fuel_g"]
         fuel_l = fuel_g / 1000.0 / _col(batch.engine.density_kgpl, n)
         co2_g = fuel_g * _col(batch.engine.co2_gpg, n)
     out.update(fuel_j=fuel_j, fuel_g=fuel_g, fuel_l=fuel_l,
                fuel_l_per_100km=fuel_l / km * 100.0 if km > 0 else zero,
                co2_g_per_km=co2_g / km if km > 0 else zero)
-    out.update(_hybrid_columns(flows, batch, fuel_j, km, n))
-    battery_j = battery_terminal_j = zero
-    soc_start = soc_end = nan
-    if flows.battery is not None:
-        b = flows.battery
-        battery_j = tot(b.chemical_power_w)
-        battery_terminal_j = tot(b.terminal_power_w)
-        soc_start = _col(b.soc_start, n)
-        soc_end = _col(np.asarray(b.soc)[..., -1], n)
-    out.update(battery_j=battery_j, battery_terminal_j=battery_terminal_j,
+    out.update(part["hybrid"])
+    battery_j = part.get("battery_j", zero)
+    out.update(battery_j=battery_j, battery_terminal_j=part.get("battery_terminal_j", zero),
                electric_wh_per_km=battery_j / 3600.0 / km if km > 0 else zero,
-               soc_start=soc_start, soc_end=soc_end)
-    out["regen_j"] = tot(np.maximum(-flows.motor.mech_power_w, 0.0)) if flows.motor is not None else zero
-    out["traction_j"] = tot(np.maximum(flows.wheel.power_w, 0.0))
+               soc_start=part.get("soc_start", nan), soc_end=part.get("soc_end", nan))
+    out["regen_j"] = part["regen_j"]
+    out["traction_j"] = part["traction_j"]
     out["balance_residual_j"] = _col(au.residual_j, n)
     out["throughput_j"] = _col(au.throughput_j, n)
-
-    lim = flows.limits
-    missed = np.broadcast_to(lim.missed, (n, iv.n))
-    any_miss = missed.any(axis=-1)
-    if any_miss.any():
-        out["trace_miss_s"] = integrate(missed, dt)
-        out["trace_miss_intervals"] = np.count_nonzero(missed, axis=-1).astype(np.int64)
-        shortfall = np.broadcast_to(lim.shortfall_w, (n, iv.n))
-        worst = np.argmax(shortfall, axis=-1)
-        rows = np.arange(n)
-        out["trace_miss_worst_shortfall_w"] = np.where(any_miss, shortfall[rows, worst], 0.0)
-        out["trace_miss_worst_time_s"] = np.where(any_miss, np.broadcast_to(iv.time_s, (n, iv.n))[rows, worst],
-                                                  np.nan)
-        limiting = np.broadcast_to(lim.limiting, (n, iv.n))
-        counts = np.stack([np.count_nonzero(limiting == i, axis=-1) for i in range(len(lim.names))], axis=-1)
-        names = np.array(lim.names, dtype=object)
-        out["trace_miss_limit"] = np.where(any_miss, names[np.argmax(counts, axis=-1)], None)
-    else:  # the trace is met by every variant of the pass
-        out.update(trace_miss_s=zero.copy(), trace_miss_intervals=np.zeros(n, dtype=np.int64),
-                   trace_miss_worst_shortfall_w=zero.copy(), trace_miss_worst_time_s=nan.copy(),
-                   trace_miss_limit=np.full(n, None, dtype=object))
-
+    out.update(part["trace_miss"])
     losses = {k: _col(e[k], n) for k in SINKS if k in e}
     for k in SINKS:
         out[f"loss_{k}_j"] = losses.get(k, nan)
@@ -370,6 +392,20 @@ def summaries(flows: Flows, au: Audit, batch: Vehicle, cycle: Cycle, n: int) -> 
     for k in SOURCES:
         out[f"source_{k}_j"] = _col(e[k], n) if k in e else nan
     return out
+
+
+def compiled_summaries(tot: dict[str, np.ndarray], batch: Vehicle, cycle: Cycle, n: int) -> dict[str, np.ndarray]:
+    """The columns of :func:`summaries` from the compiled totals of battery-electric variants that
+    meet the trace (:func:`qsim.bev_kernel.totals`)."""
+    from .bev_kernel import LINES
+
+    energy = {k: tot[f"{k}_j"] for k in LINES[:13]}  # the audit lines of qsim.chain._bev, in its order
+    au = balance(energy, tot["stored_magnitude_j"])
+    part = {"fuel_g": None, "hybrid": {c: np.full(n, np.nan) for c in HYBRID},
+            "battery_j": tot["chemical_j"], "battery_terminal_j": tot["terminal_j"],
+            "soc_start": _col(batch.soc_init, n), "soc_end": tot["soc_end"], "regen_j": tot["regen_j"],
+            "traction_j": tot["traction_j"], "trace_miss": _trace_met(n)}
+    return _assemble(part, au, batch, cycle, n)
 
 
 def summary_columns() -> list[str]:
@@ -431,8 +467,8 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None,
-                   chunk: int | None = None) -> tuple[dict[str, np.ndarray], dict[int, str]]:
+def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None, chunk: int | None = None,
+                   compiled: bool = True) -> tuple[dict[str, np.ndarray], dict[int, str]]:
     """Totals of every variant of ``group`` over ``cycle`` (columns in ``group.index`` order) and
     the errors of variants whose evaluation failed (by position in ``group.index``).
 
@@ -440,12 +476,25 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None,
     is re-run variant by variant, so one failing variant does not take the others with it. If the
     array pass itself breaks on a stacked leaf (a parameter a changed chain no longer broadcasts),
     the offending leaves are found, remembered as structure and the group is split.
+
+    Battery-electric variants get their totals from the compiled pass of :mod:`qsim.bev_kernel`
+    where the compiled solvers are on (:mod:`qsim.kernels`; ``compiled=False`` never) and it applies,
+    in chunks of :data:`COMPILED_CHUNK`; the variants that miss the trace are then evaluated by the
+    array chain.
     """
     iv = discretise(cycle) if iv is None else iv
     n = len(group.index)
     chunk = chunk or chunk_size(group.template, iv.n)
     if group.template.powertrain not in VECTORISED_POWERTRAINS and not _stacks(group.template):
         chunk = 1
+    # battery-electric variants: their totals in one compiled pass when it is on and applies
+    # (qsim.bev_kernel); it keeps no flow arrays, so its chunks are larger
+    compiled = kernels.bev_totals() if compiled and n > 1 and group.template.powertrain == "bev" else None
+    if compiled is not None:
+        if compiled.arguments(group.vehicle(0, 2)[0], iv, 2) is None:
+            compiled = None
+        else:
+            array_chunk, chunk = chunk, max(chunk, COMPILED_CHUNK)
     cols = {c: [] for c in summary_columns()}
     errors: dict[int, str] = {}
     pieces: list[tuple[int, dict[str, np.ndarray]]] = []
@@ -453,6 +502,21 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None,
         hi = min(n, lo + chunk)
         veh, m = group.vehicle(lo, hi)
         try:
+            if m > 1 and compiled is not None:
+                got = compiled.totals(veh, iv, m)
+                rows = list(range(lo, hi))  # (not expected: the pass applied to the group's first variants)
+                if got is not None:
+                    tot, missed, _ = got
+                    pieces.append((lo, compiled_summaries(tot, veh, cycle, m)))
+                    rows = (lo + np.flatnonzero(missed)).tolist()  # those that miss the trace
+                if rows:  # by the array chain (the shortfall, its worst interval, the limiting component)
+                    sub = Group(template=group.template, index=[group.index[r] for r in rows],
+                                leaves={p: [v[r] for r in rows] for p, v in group.leaves.items()}, narrow=group.narrow)
+                    sub_cols, sub_err = evaluate_group(sub, cycle, iv, array_chunk, compiled=False)
+                    for k, r in enumerate(rows):
+                        pieces.append((r, {c: v[k:k + 1] for c, v in sub_cols.items()}))
+                    errors.update({rows[k]: t for k, t in sub_err.items()})
+                continue
             if m == 1:
                 flows = evaluate(veh, iv, None)
                 au = audit(flows.power_w, iv.dt_s)
