@@ -11,7 +11,9 @@ wall-clock second per core (``N × 1369 s / wall``), medians of ``--repeats`` ru
 * ``sweep``: ``qsim.sweep.run_sweep`` end to end on one core (``workers=1``, in-process): the
   plan (probe vehicles, verification), per-variant schema validation, the array passes and writing
   the Parquet dataset;
-* ``chain``: the array passes alone (``qsim.variants.evaluate_group`` on the built group);
+* ``chain``: the evaluation alone (``qsim.variants.evaluate_group`` on the built group: the array
+  passes, or with the compiled solver the compiled totals of :mod:`qsim.bev_kernel`), without the
+  plan and the Parquet output;
 * ``zip``: the same sweep zipped (every variant's vehicle built from the TOML dict), N = 1 000;
 * ``pool``: all cores (``workers = os.cpu_count()``), N = 10 000, per core;
 * ``series_hev``: the series hybrid with the thermostat strategy (``control.strategy =
@@ -276,7 +278,7 @@ def main(argv=None) -> int:
     best_chain = max(v["chain"]["vehicle_s_per_s"] for v in report["sizes"].values())
     print(f"target ≥ {TARGET_BEV / 1e6:.0f} M vehicle-s/s per core (battery-electric sweep, end to end): "
           f"best {best_bev / 1e6:.2f} M, {'met' if best_bev >= TARGET_BEV else 'NOT met'} "
-          f"(array passes alone: best {best_chain / 1e6:.2f} M)")
+          f"(evaluation alone: best {best_chain / 1e6:.2f} M)")
     if fs_core:  # the machine's speed drifts: the target read as the ratio to FASTSim in this run
         need = TARGET_BEV / ISSUE_FASTSIM_VPS
         print(f"  as a ratio (FASTSim {ISSUE_FASTSIM_VPS / 1e3:.0f} k vehicle-s/s when the target was set: "

@@ -195,24 +195,25 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             t_gb = shaft_t[k]
             w_gb = shaft_w[k]
             ci, cf = _locate(mx, mx_step, clipped, w_gb)
-            fc = min(max(cf, 0.0), 1.0) if hold else cf
-            t_max = (hi_y[ci] + hi_dy[ci] * fc) * s
-            t_min = (lo_y[ci] + lo_dy[ci] * fc) * s
-            w_abs = abs(w_gb)
-            if w_abs > 0.0:
-                t_max = min(t_max, p[P_MAX] / w_abs)
-                t_min = max(t_min, -p[P_REGEN] / w_abs)
             cj, cg = _locate(my, my_step, clipped, t_gb / s)
             base = ci * ny + cj
             a = flat[base] + dflat[base] * cg
             b = flat[base + ny] + dflat[base + ny] * cg
             loss = s * (a + (b - a) * cf) if (t_gb != 0.0) or (w_gb != 0.0) else 0.0
             mech = t_gb * w_gb
-            over_torque = (t_gb > t_max * (1 + tol_limit) + tol_limit) or (t_gb < t_min * (1 + tol_limit) - tol_limit)
-            over_power = (mech > p[P_MAX] * (1 + tol_limit)) or (-mech > p[P_REGEN] * (1 + tol_limit))
-            over_speed = w_abs > p[W_MAX] * (1 + tol_limit)
             bus[0, k] = mech + loss + p[ACC_W] + 0.0
-            miss_drive[k] = miss_drive[k] or (driving[k] and (over_power or over_torque or over_speed))
+            if driving[k]:  # the envelope and the limits: only a shortfall in traction misses the trace
+                fc = min(max(cf, 0.0), 1.0) if hold else cf
+                t_max = (hi_y[ci] + hi_dy[ci] * fc) * s
+                t_min = (lo_y[ci] + lo_dy[ci] * fc) * s
+                w_abs = abs(w_gb)
+                if w_abs > 0.0:
+                    t_max = min(t_max, p[P_MAX] / w_abs)
+                    t_min = max(t_min, -p[P_REGEN] / w_abs)
+                over_torque = (t_gb > t_max * (1 + tol_limit) + tol_limit) or (t_gb < t_min * (1 + tol_limit) - tol_limit)
+                over_power = (mech > p[P_MAX] * (1 + tol_limit)) or (-mech > p[P_REGEN] * (1 + tol_limit))
+                over_speed = w_abs > p[W_MAX] * (1 + tol_limit)
+                miss_drive[k] = miss_drive[k] or over_power or over_torque or over_speed
             d = dt[0, k]
             regen = max(-mech, 0.0)
             e_motor += loss * d
