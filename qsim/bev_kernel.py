@@ -53,6 +53,21 @@ TOTALS = tuple(f"{k}_j" for k in LINES) + ("soc_end",)
 N_PAR = 33
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _gear_stage(t_out, w_out, ratio, eta, spin, direct, spinless):
+    """:func:`qsim.driveline.gear_stage` for one interval: (input torque, input speed, loss)."""
+    if spinless and direct:
+        return t_out, w_out, 0.0
+    w_in = w_out * ratio
+    ideal = t_out / ratio
+    t_in = ideal / eta if t_out >= 0.0 else ideal * eta
+    if spinless:
+        return t_in, w_in, t_in * w_in - t_out * w_out
+    turning = w_in > 0.0
+    loss = t_in * w_in - t_out * w_out + (spin if turning else 0.0)
+    return t_in + (spin / w_in if turning else 0.0), w_in, loss
+
+
 @numba.njit(cache=True, nogil=True)
 def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, my, my_step, flat, dflat, hi_y,
                 hi_dy, lo_y, lo_dy, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, miss, trace, keep):
@@ -139,31 +154,9 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             else:
                 drive = t_wheel
             friction = (t_wheel - drive) * -w_wheel
-            # final drive, gearbox (qsim.driveline.gear_stage)
-            if fd_spinless and fd_direct:
-                t_fd, w_fd, fd_loss = drive, w_wheel, 0.0
-            else:
-                w_fd = w_wheel * p[FD_RATIO]
-                ideal = drive / p[FD_RATIO]
-                t_fd = ideal / p[FD_ETA] if drive >= 0.0 else ideal * p[FD_ETA]
-                if fd_spinless:
-                    fd_loss = t_fd * w_fd - drive * w_wheel
-                else:
-                    turning = w_fd > 0.0
-                    fd_loss = t_fd * w_fd - drive * w_wheel + (p[FD_SPIN] if turning else 0.0)
-                    t_fd = t_fd + (p[FD_SPIN] / w_fd if turning else 0.0)
-            if gb_spinless and gb_direct:
-                t_gb, w_gb, gb_loss = t_fd, w_fd, 0.0
-            else:
-                w_gb = w_fd * p[GB_RATIO]
-                ideal = t_fd / p[GB_RATIO]
-                t_gb = ideal / p[GB_ETA] if t_fd >= 0.0 else ideal * p[GB_ETA]
-                if gb_spinless:
-                    gb_loss = t_gb * w_gb - t_fd * w_fd
-                else:
-                    turning = w_gb > 0.0
-                    gb_loss = t_gb * w_gb - t_fd * w_fd + (p[GB_SPIN] if turning else 0.0)
-                    t_gb = t_gb + (p[GB_SPIN] / w_gb if turning else 0.0)
+            # final drive, gearbox
+            t_fd, w_fd, fd_loss = _gear_stage(drive, w_wheel, p[FD_RATIO], p[FD_ETA], p[FD_SPIN], fd_direct, fd_spinless)
+            t_gb, w_gb, gb_loss = _gear_stage(t_fd, w_fd, p[GB_RATIO], p[GB_ETA], p[GB_SPIN], gb_direct, gb_spinless)
             shaft_t[k] = t_gb
             shaft_w[k] = w_gb
             drv = t_wheel > 0.0
