@@ -83,7 +83,7 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
     lo_y, lo_dy`` its torque envelope on the map's speed axis; ``soc0`` (M or 1,), ``rows`` (M or 1, 4),
     ``tol`` and the tables: the pack as :func:`qsim.rint_kernel.soc_path` takes it.
     """
-    m = max(par.shape[0], soc0.shape[0], rows.shape[0])
+    m = out.shape[0]  # (a parameter the same for every variant has one row: it serves them all)
     t_n = speed.shape[0]
     coastdown, level, sub_geared, adhesion, fd_direct, fd_spinless, gb_direct, gb_spinless, clipped, hold = flags
     ny = my.shape[0]

@@ -41,10 +41,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .audit import GROUPS, SINKS, SOURCES, Audit, audit, balance, integrate
 from .chain import Flows, evaluate
 from .cycle import Cycle, Intervals, discretise
-from . import kernels
 from .errors import QsimError
 from .vehicle import Vehicle, copy_tree, load_vehicle, set_dotted, validate_spec
 

@@ -230,6 +230,22 @@ def test_a_raising_map_a_loss_map_and_stacked_operating_points_are_outside_the_p
     assert bev_kernel.arguments(veh, iv, m) is not None
 
 
+def test_variants_that_differ_in_nothing_the_pass_sees_each_get_their_totals(monkeypatch):
+    """Every parameter the same for all variants (one row of parameters): each variant still gets
+    the totals of its run."""
+    monkeypatch.setenv("QSIM_KERNELS", "numba")
+    veh = qsim.load_vehicle("compact_bev")
+    iv = discretise(qsim.load_cycle("udds"))
+    one, _, _ = bev_kernel.totals(veh, iv, 1)
+    three, missed, _ = bev_kernel.totals(veh, iv, 3)
+    assert not missed.any()
+    for k in bev_kernel.TOTALS:
+        assert three[k].tolist() == [one[k][0]] * 3, k
+    s = qsim.simulate(veh, "udds").summary()
+    assert one["soc_end"][0] == s["soc_end"]
+    assert one["motor_j"][0] == pytest.approx(s["losses_j"]["motor"], rel=1e-12)
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(masses=st.lists(st.floats(900.0, 2600.0), min_size=2, max_size=4), cd=st.floats(0.2, 0.45),
        crr=st.floats(0.005, 0.015), ratio=st.floats(5.0, 11.0), eta=st.floats(0.9, 1.0),
