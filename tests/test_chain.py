@@ -383,10 +383,12 @@ def chosen_fuel(veh, cyc):
 
 
 @pytest.mark.parametrize("cycle_name", ["udds", "us06"])
-def test_a_multi_gear_electric_drive_closes_its_balance_with_a_geared_inertia_line(cycle_name):
+@pytest.mark.parametrize("name,changes", [("compact_bev", {}), ("series_hev", {"control.strategy": "thermostat"})])
+def test_a_multi_gear_electric_drive_closes_its_balance_with_a_geared_inertia_line(name, changes, cycle_name):
     """Rotating parts behind a gearbox of several gears have their own audit line (the kinetic line
-    excludes them); without it a two-speed BEV's balance missed ~35 kJ on UDDS (0.4 % of throughput)."""
-    veh = qsim.load_vehicle("compact_bev", {"gearbox": {"ratios": [2.2, 1.0]}})
+    excludes them); without it a two-speed BEV's balance missed ~35 kJ on UDDS (0.4 % of throughput),
+    a two-speed series hybrid's ~56 kJ."""
+    veh = qsim.load_vehicle(name, {"gearbox": {"ratios": [2.2, 1.0]}, **changes})
     s = qsim.simulate(veh, cycle_name).summary()
     assert "geared_inertia" in s["losses_j"] and s["losses_j"]["geared_inertia"] != 0.0
     assert abs(s["balance_residual_j"]) < 1e-12 * s["throughput_j"]
