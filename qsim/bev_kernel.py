@@ -26,6 +26,10 @@ What it does not do, the array chain still does:
   gearbox, a motor other than a speed–torque map whose envelope shares the map's speed axis, a map
   with the ``raise`` policy, auxiliary subsystems, an RC or kinetic battery model, parameters that
   vary along the cycle.
+
+(Development note: numba's on-disk cache of this pass is keyed on this file alone, and the pass
+compiles :func:`qsim.rint_kernel.soc_path` and :func:`qsim.gear_kernel._locate` into itself: after
+editing those, touch this file, or a cached pass keeps their old code.)
 """
 
 from __future__ import annotations
