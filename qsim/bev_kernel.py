@@ -347,9 +347,9 @@ def arguments(veh, iv, m: int):
     if rows.shape[0] not in (1, m):
         return None
     lm, hi, lo = mo.loss_map, mo.max_torque, mo.min_torque
-    flags = tuple(bool(f) for f in (coastdown, False, sub_geared, adhesion, _direct(fd, veh.final_drive_ratio),
-                                    _spinless(fd), _direct(gb, gr), _spinless(gb), lm.policy == "clip",
-                                    lm.policy == "extrapolate"))
+    # (the flags of totals_pass but the level one, which is the cycle's)
+    flags = tuple(bool(f) for f in (coastdown, sub_geared, adhesion, _direct(fd, veh.final_drive_ratio), _spinless(fd),
+                                    _direct(gb, gr), _spinless(gb), lm.policy == "clip", lm.policy == "extrapolate"))
     return (flags, par, _f64(lm.x), float(lm._x_step or 0.0), _f64(lm.y), float(lm._y_step or 0.0), _f64(lm._flat),
             _f64(lm._dflat), _f64(hi.y), _f64(hi._dy), _f64(lo.y), _f64(lo._dy), _f64(soc0), rows)
 
@@ -371,7 +371,7 @@ def totals(veh, iv, m: int, trace: bool = False):
     shape = iv.speed_mps.shape
     grade = np.broadcast_to(np.asarray(iv.grade_rad, dtype=float), shape)
     level = not grade.any()
-    flags = flags[:1] + (bool(level),) + flags[2:]
+    flags = (flags[0], bool(level), *flags[1:])
     cos_g = np.ones(shape) if level else np.cos(grade)
     sin_g = np.zeros(shape) if level else np.sin(grade)
     t_n = shape[0]

@@ -76,7 +76,8 @@ VECTORISED_POWERTRAINS = frozenset({"bev", "conventional"})
 #: the chain's passes got fewer, 36 ran 3–8 % faster than 23 and 48, array and compiled battery
 #: solvers alike). It also bounds the memory of a sweep of any size (about 22 MB of arrays per pass).
 CHUNK_ELEMENTS = 50_000
-#: Variants per call of the compiled totals (:mod:`qsim.bev_kernel`), which keeps only their totals.
+#: Variants per call of the compiled totals (:mod:`qsim.bev_kernel`), which keeps only their totals
+#: (N = 10 000 of UDDS: 36 per call ~10 % slower than 2 048, 8 192 no faster; memory a few MB).
 COMPILED_CHUNK = 2048
 
 #: Relative tolerance of the check that composed leaves equal built ones (round-off only).
@@ -489,10 +490,10 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None, chun
         chunk = 1
     # battery-electric variants: their totals in one compiled pass when it is on and applies
     # (qsim.bev_kernel); it keeps no flow arrays, so its chunks are larger
-    compiled = kernels.bev_totals() if compiled and n > 1 and group.template.powertrain == "bev" else None
-    if compiled is not None:
-        if compiled.arguments(group.vehicle(0, 2)[0], iv, 2) is None:
-            compiled = None
+    fast = kernels.bev_totals() if compiled and n > 1 and group.template.powertrain == "bev" else None
+    if fast is not None:
+        if fast.arguments(group.vehicle(0, 2)[0], iv, 2) is None:
+            fast = None
         else:
             array_chunk, chunk = chunk, max(chunk, COMPILED_CHUNK)
     cols = {c: [] for c in summary_columns()}
@@ -502,8 +503,8 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None, chun
         hi = min(n, lo + chunk)
         veh, m = group.vehicle(lo, hi)
         try:
-            if m > 1 and compiled is not None:
-                got = compiled.totals(veh, iv, m)
+            if m > 1 and fast is not None:
+                got = fast.totals(veh, iv, m)
                 rows = list(range(lo, hi))  # (not expected: the pass applied to the group's first variants)
                 if got is not None:
                     tot, missed, _ = got
