@@ -287,10 +287,6 @@ def _rows(x, m: int):
     return None
 
 
-def _scalar(*values) -> bool:
-    return all(np.ndim(v) == 0 for v in values)
-
-
 def _spinless(p) -> bool:
     return np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
 
