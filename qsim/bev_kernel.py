@@ -37,7 +37,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .driveline import _direct
+from .driveline import _direct, _spinless
 from .gear_kernel import _locate
 from .rint_kernel import soc_path
 from .roadload import GRAVITY_MPS2
@@ -285,10 +285,6 @@ def _rows(x, m: int):
     if a.size == m and (a.ndim == 1 or a.shape[-1] == 1):
         return a.reshape(m)
     return None
-
-
-def _spinless(p) -> bool:
-    return np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
 
 
 def arguments(veh, iv, m: int):

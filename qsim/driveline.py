@@ -45,9 +45,14 @@ def _direct(p: GearStageParams, ratio) -> bool:
             and p.efficiency == 1.0)
 
 
+def _spinless(p: GearStageParams) -> bool:
+    """A stage without spin loss (one scalar zero)."""
+    return np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
+
+
 def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed_out_radps: F64) -> GearFlow:
     """Input torque, speed and loss of a gear stage for the given output."""
-    spinless = np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
+    spinless = _spinless(p)
     if spinless and _direct(p, ratio):
         # a direct drive (a BEV without a gearbox): input = output, no loss — what the general
         # formulas below give too, bit for bit, without their eight array passes
