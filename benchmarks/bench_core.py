@@ -59,7 +59,7 @@ def interleaved(pairs, cycle: str, repeats: int, blocks: int = 30) -> dict:
     up to 2× within seconds); FASTSim's runs (15 consecutive ones per peer vehicle right before and
     15 right after, its warm steady state: interleaved with qsim it measured ~30 % slower) bracket
     them."""
-    from qsim import kernels
+    from qsim.kernels import choice as kernels
 
     solvers = ["numpy", "numba"] if kernels.available() else ["numpy"]
     cyc = qsim.load_cycle(cycle)
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     med = interleaved(pairs, args.cycle, args.repeats)
     print(f"One {args.cycle} run in-process: qsim with its array passes (the default) and compiled "
           f"(QSIM_KERNELS=numba, needs qsim[fast]: the battery's SOC solver; the conventional car's min_fuel "
-          f"gear choice, qsim.gear_kernel), "
+          f"gear choice, qsim.kernels.gear), "
           f"{args.repeats} runs each, interleaved; FASTSim {peer_fastsim.fastsim_version()}, 15 runs before and "
           f"15 after; medians:")
     print(f"{'qsim vehicle':28s} {'array ms':>9s} {'compiled ms':>12s}   {'FASTSim vehicle':16s} {'FASTSim ms':>10s} "
@@ -172,7 +172,7 @@ def main(argv=None) -> int:
           f"≤ {TARGET_COLD_S / ISSUE_NUMPY_IMPORT_S:.1f}× needed) {worst / cold['numpy']:.1f}×, "
           f"{'met' if worst / cold['numpy'] <= TARGET_COLD_S / ISSUE_NUMPY_IMPORT_S else 'NOT met'}")
     print(f"  (qsim --version: {cold['version']:.3f} s; python -c pass: {cold['pass']:.3f} s)")
-    mods = subprocess.run([sys.executable, "-c", "import sys, qsim.cli; from qsim import simulate;"
+    mods = subprocess.run([sys.executable, "-c", "import sys, qsim.cli.app; from qsim import simulate;"
                            "print(int('pandas' in sys.modules), int('scipy' in sys.modules))"],
                           capture_output=True, text=True, cwd=ROOT).stdout.split()
     print(f"  run path imports pandas: {bool(int(mods[0]))}, scipy: {bool(int(mods[1]))}")

@@ -8,17 +8,17 @@ its own motor scaling and no stage's work is shared between variants.
 Reported, for N = 1, 10, 100, 1 000, 10 000, 100 000 variants, in vehicle-seconds simulated per
 wall-clock second per core (``N × 1369 s / wall``), medians of ``--repeats`` runs:
 
-* ``sweep``: ``qsim.sweep.run_sweep`` end to end on one core (``workers=1``, in-process): the
+* ``sweep``: ``qsim.sweeps.sweep.run_sweep`` end to end on one core (``workers=1``, in-process): the
   plan (probe vehicles, verification), per-variant schema validation, the array passes and writing
   the Parquet dataset;
-* ``chain``: the evaluation alone (``qsim.variants.evaluate_group`` on the built group: the array
-  passes, or with the compiled solver the compiled totals of :mod:`qsim.bev_kernel`), without the
+* ``chain``: the evaluation alone (``qsim.sweeps.variants.evaluate_group`` on the built group: the array
+  passes, or with the compiled solver the compiled totals of :mod:`qsim.kernels.bev`), without the
   plan and the Parquet output;
 * ``zip``: the same sweep zipped (every variant's vehicle built from the TOML dict), N = 1 000;
 * ``pool``: all cores (``workers = os.cpu_count()``), N = 10 000, per core;
 * ``series_hev``: the series hybrid with the thermostat strategy (``control.strategy =
   "thermostat"``) on the same kind of grid, N = 1 … 10 000, both columns; from
-  ``qsim.kernels.AUTO_MIN_INTERVALS_SERIES`` variant-intervals (with numba) the strategy runs
+  ``qsim.kernels.choice.AUTO_MIN_INTERVALS_SERIES`` variant-intervals (with numba) the strategy runs
   compiled and the variants are stacked in array passes like the battery-electric ones;
 * FASTSim 3.1.0 (``benchmarks/peer_fastsim.sweep_throughput``, Renault Zoe, mass and motor power
   ±20 %, no history, qsim's UDDS trace), 1 and 2 processes — skipped without fastsim;
@@ -80,7 +80,7 @@ MASS_KG = {VEHICLE: (1300.0, 1800.0), SERIES: (1150.0, 1450.0)}
 def spec_for(n: int, mode: str = "grid", vehicle: str = VEHICLE):
     """The benchmark sweep of ``n`` variants: mass × motor size; for the series hybrid also
     ``control.strategy = "thermostat"`` (its file's strategy is ECMS)."""
-    from qsim.sweep import SweepSpec, parse_spec
+    from qsim.sweeps.sweep import SweepSpec, parse_spec
 
     lo, hi = MASS_KG[vehicle]
     if mode == "zip":
@@ -98,7 +98,7 @@ def spec_for(n: int, mode: str = "grid", vehicle: str = VEHICLE):
 
 
 def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1, vehicle: str = VEHICLE) -> dict:
-    from qsim.sweep import run_sweep
+    from qsim.sweeps.sweep import run_sweep
 
     walls, cpus = [], []
     rep = None
@@ -118,16 +118,16 @@ def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1, vehic
 
 
 def time_chain(n: int, repeats: int, vehicle: str = VEHICLE) -> dict:
-    from qsim.cycle import discretise
-    from qsim.sweep import prepare
-    from qsim.variants import evaluate_group
+    from qsim.core.cycle import discretise
+    from qsim.sweeps.sweep import prepare
+    from qsim.sweeps.variants import evaluate_group
 
     _, cycles, _, codes, plan = prepare(spec_for(n, vehicle=vehicle))
     groups, _ = plan.build(codes)
     cyc = cycles[0]
     iv = discretise(cyc)
     walls, cpus = [], []
-    from qsim import kernels
+    from qsim.kernels import choice as kernels
 
     solver = kernels.for_sweep(n * iv.n, series=vehicle == SERIES)
     for _ in range(repeats):
@@ -144,7 +144,7 @@ def time_chain(n: int, repeats: int, vehicle: str = VEHICLE) -> dict:
 
 def child_100k(out: str) -> None:
     """Run only the 100 000-variant sweep (for a clean peak-memory figure)."""
-    from qsim.sweep import run_sweep
+    from qsim.sweeps.sweep import run_sweep
 
     t0 = time.perf_counter()
     run_sweep(spec_for(100_000), Path(out) / "r.parquet", workers=1)
@@ -159,7 +159,7 @@ def child_sweep(n: int) -> None:
     for _ in range(2):
         d = Path(tempfile.mkdtemp(prefix="qsim-bench-"))
         try:
-            from qsim.sweep import run_sweep
+            from qsim.sweeps.sweep import run_sweep
 
             t0 = time.perf_counter()
             run_sweep(spec_for(n), d / "r.parquet", workers=1)
@@ -217,7 +217,7 @@ def fastsim(n: int, processes: int) -> dict | None:
         return None
     if not pf.available():
         return None
-    from qsim.cycle import load_cycle
+    from qsim.core.cycle import load_cycle
 
     c = load_cycle(CYCLE)
     r = pf.sweep_throughput("zoe", n_variants=n, processes=processes, time_s=c.time_s, speed_mps=c.speed_mps)
@@ -250,7 +250,7 @@ def main(argv=None) -> int:
 
     sizes = [n for n in SIZES if not (a.quick and n > 10_000)]
     cores = os.cpu_count() or 1
-    from qsim import kernels
+    from qsim.kernels import choice as kernels
 
     print(f"qsim {qsim.__version__}, numpy {np.__version__}, {cores} cores; {VEHICLE} over {CYCLE} (1369 s), "
           f"mass × motor size grid")

@@ -5,16 +5,16 @@
 >>> r.summary()["electric_wh_per_km"]  # doctest: +SKIP
 """
 
-__version__ = "0.1.0"
+from qsim._version import __version__
 
-from . import allocator  # noqa: E402
+from qsim.kernels import allocator  # noqa: E402
 
-allocator.tune()  # heap settings for array passes (qsim.allocator; QSIM_MALLOC=system leaves them)
+allocator.tune()  # heap settings for array passes (qsim.kernels.allocator; QSIM_MALLOC=system leaves them)
 
-from .cycle import Cycle, load_cycle  # noqa: E402
-from .errors import QsimError  # noqa: E402
-from .result import Result  # noqa: E402
-from .simulation import simulate  # noqa: E402
-from .vehicle import Vehicle, load_vehicle  # noqa: E402
+from qsim.core.cycle import Cycle, load_cycle  # noqa: E402
+from qsim.core.errors import QsimError  # noqa: E402
+from qsim.core.result import Result  # noqa: E402
+from qsim.core.simulation import simulate  # noqa: E402
+from qsim.io.vehicle import Vehicle, load_vehicle  # noqa: E402
 
 __all__ = ["Cycle", "QsimError", "Result", "Vehicle", "load_cycle", "load_vehicle", "simulate", "__version__"]

@@ -1,3 +1,3 @@
-from .cli import main
+from qsim.cli.app import main
 
 main()

@@ -6,7 +6,7 @@ and compares each line with the recorded one:
 
 * energy lines and totals within 1e-12 of the run's throughput (near-zero lines cannot meet a
   relative tolerance, so the bound is absolute, scaled by the energy that passed through the run);
-* battery lines (and SOC) within 10x the SOC solver's own tolerance (qsim.battery: 1e-12 in SOC).
+* battery lines (and SOC) within 10x the SOC solver's own tolerance (qsim.battery.rint: 1e-12 in SOC).
 
 Usage (from the repository root, qsim importable)::
 
@@ -32,7 +32,7 @@ def _bundled(kind: str) -> list[str]:
     try:
         from qsim.io.resources import bundled_names
     except ImportError:
-        from qsim.resources import bundled_names  # type: ignore[no-redef]
+        from qsim.io.resources import bundled_names  # type: ignore[no-redef]
     return bundled_names(kind)
 
 

@@ -200,7 +200,7 @@ def assert_same_run(a, b) -> None:
 
 def cycle(time_s, speed_mps, name: str = "test", **columns):
     """An in-memory :class:`qsim.Cycle` (validated arrays are the caller's job)."""
-    from qsim.cycle import Cycle
+    from qsim.core.cycle import Cycle
 
     extra = {k: (None if v is None else np.asarray(v, dtype=float)) for k, v in columns.items()}
     gear = columns.get("gear")

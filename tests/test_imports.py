@@ -12,7 +12,7 @@ import pytest
 
 PROBE = """
 import json, sys
-from qsim.cli import main
+from qsim.cli.app import main
 sys.argv = ["qsim", *sys.argv[1:]]
 try:
     main()
@@ -35,14 +35,14 @@ def loaded(*args: str) -> set[str]:
 @pytest.mark.parametrize("fmt", ["table", "json"])
 def test_a_run_imports_neither_pandas_nor_scipy(vehicle, fmt):
     mods = loaded("run", vehicle, "udds", "--format", fmt)
-    assert "qsim.chain" in mods  # (the probe did run the chain)
+    assert "qsim.core.chain" in mods  # (the probe did run the chain)
     assert not {m for m in mods if m.split(".")[0] in ("pandas", "scipy")}
 
 
 def test_a_battery_electric_run_does_not_load_the_engine_stages():
     mods = loaded("run", "compact_bev", "udds", "--format", "json")
-    assert "qsim.battery" in mods
-    assert not {"qsim.engine", "qsim.clutch", "qsim.power_net", "qsim.series"} & mods
+    assert "qsim.battery.rint" in mods
+    assert not {"qsim.stages.engine", "qsim.stages.clutch", "qsim.powertrains.power_net", "qsim.powertrains.series_hev"} & mods
 
 
 def test_parquet_output_may_load_pandas_or_pyarrow(tmp_path):

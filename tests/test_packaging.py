@@ -22,7 +22,7 @@ def test_installed_wheel_finds_bundled_data(tmp_path):
                    check=True, capture_output=True)
     code = (
         "import json, qsim\n"
-        "from qsim.resources import data_dir, bundled_names\n"
+        "from qsim.io.resources import data_dir, bundled_names\n"
         "r = qsim.simulate(qsim.load_vehicle('compact_bev'), qsim.load_cycle('udds'))\n"
         "print(json.dumps({'file': qsim.__file__, 'cycles': str(data_dir('cycles')),\n"
         "  'n_cycles': len(bundled_names('cycles')), 'n_vehicles': len(bundled_names('vehicles')),\n"

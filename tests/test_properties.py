@@ -15,8 +15,8 @@ from hypothesis import strategies as st
 
 import qsim
 from builders import G, bev_file, conventional_file, cycle, flat_motor_map
-from qsim.audit import GROUPS, SINKS
-from qsim.resources import bundled_names
+from qsim.core.audit import GROUPS, SINKS
+from qsim.io.resources import bundled_names
 
 VEHICLES = bundled_names("vehicles")
 # the powertrains of issue 2; a hybrid's energy use also depends on its strategy and SOC, so the
@@ -286,7 +286,7 @@ def test_compiled_and_array_rint_solvers_agree(powers, soc0, dt, cells):
     pytest.importorskip("numba")
     import os
 
-    from qsim.battery import rint
+    from qsim.battery.rint import rint
 
     from dataclasses import replace
 

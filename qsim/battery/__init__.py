@@ -1,0 +1,1 @@
+"""Battery pack models (rint, rc, kibam) and fitting them to cycler logs."""

@@ -1,0 +1,1 @@
+"""The qsim command line, a thin layer over the library."""

@@ -1,0 +1,1 @@
+"""The run's data and its sequencing: cycles, intervals, flows, the chain, the audit, feasibility, results."""

@@ -1,0 +1,1 @@
+"""Files in and out: vehicle files and their schema, bundled data, cycles' CSV, trips, routes, outputs."""

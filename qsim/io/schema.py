@@ -1,0 +1,517 @@
+"""The vehicle file format (TOML), as pydantic models.
+
+Every key carries its SI unit suffix. A vehicle carries only the components it has; each stage
+names its model explicitly. ``qsim schema`` prints the JSON Schema generated from these models.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+
+SCHEMA_VERSION = 1
+
+
+def _not_bool(value):
+    # pydantic's lax mode reads true/false as 1.0/0.0: `mass_kg = true` would be a 1 kg car
+    if isinstance(value, bool):
+        raise ValueError(f"must be a number, not {str(value).lower()}")
+    return value
+
+
+_NO_BOOL = BeforeValidator(_not_bool)  # (after the Field: the JSON Schema keeps its bounds)
+Pos = Annotated[float, Field(gt=0), _NO_BOOL]
+NonNeg = Annotated[float, Field(ge=0), _NO_BOOL]
+Eff = Annotated[float, Field(gt=0, le=1), _NO_BOOL]
+Frac = Annotated[float, Field(ge=0, le=1), _NO_BOOL]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Chassis(Strict):
+    """Masses. The test mass is ``mass_kg + cargo_mass_kg + driver_mass_kg`` (+ the pack, see battery)."""
+
+    mass_kg: Pos | None = Field(None, description="curb mass, kg (excludes the pack if battery.cell_mass_kg is given)")
+    cargo_mass_kg: NonNeg = Field(0.0, description="payload added to the test mass, kg")
+    driver_mass_kg: NonNeg = Field(0.0, description="driver (and passengers) added to the test mass, kg")
+    rotating_mass_kg: NonNeg | None = Field(None, description="equivalent mass of rotating parts, kg; "
+                                            "default: from the wheel, driveline and machine inertias")
+    driven_axle_mass_share: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.6, description="share of the test mass on the driven axle(s), for the adhesion limit")
+
+
+class RoadLoadPhysical(Strict):
+    model: Literal["physical"]
+    drag_coefficient: Pos
+    frontal_area_m2: Pos
+    rolling_coefficient: NonNeg
+    rolling_coefficient_spm: NonNeg = Field(0.0, description="speed-proportional rolling coefficient, s/m")
+    air_density_kgpm3: Pos = 1.2
+
+
+class RoadLoadCoastdown(Strict):
+    model: Literal["coastdown"]
+    a_n: NonNeg = Field(description="coast-down A, N")
+    b_nspm: float = Field(description="coast-down B, N/(m/s)")
+    c_ns2pm2: Pos = Field(description="coast-down C, N/(m/s)^2")
+    test_mass_kg: Pos | None = Field(None, description="equivalent test weight, kg; the mass unless chassis.mass_kg is given")
+
+
+class Wheel(Strict):
+    radius_m: Pos
+    inertia_kgm2: NonNeg = Field(0.0, description="all wheels together, kg m^2")
+    adhesion_coefficient: Annotated[float, Field(gt=0, le=2)] | None = None
+
+
+class FinalDrive(Strict):
+    model: Literal["constant", "map"] = "constant"
+    ratio: Pos
+    efficiency: Eff = 1.0
+    loss_map: str | None = Field(None, description="torque-loss map (model = 'map'): speed_radps,torque_nm,loss_torque_nm")
+    spin_loss_w: NonNeg = 0.0
+    inertia_kgm2: NonNeg = 0.0
+
+    @model_validator(mode="after")
+    def _map(self):
+        if self.model == "map" and not self.loss_map:
+            raise ValueError("model = 'map' needs loss_map")
+        return self
+
+
+class Gearbox(Strict):
+    model: Literal["constant", "map"] = "constant"
+    ratios: list[Pos] = Field(min_length=1)
+    efficiency: Eff | list[Eff] = 1.0
+    loss_map: str | None = None
+    spin_loss_w: NonNeg = 0.0
+    inertia_kgm2: NonNeg = Field(0.0, description="at the gearbox input, kg m^2")
+    shift: Literal["min_fuel", "schedule", "cycle"] = "min_fuel"
+    upshift_speeds_mps: list[Pos] | None = Field(None, description="schedule: vehicle speeds of the upshifts 1→2, 2→3, …")
+
+    @model_validator(mode="after")
+    def _check(self):
+        n = len(self.ratios)
+        if isinstance(self.efficiency, list) and len(self.efficiency) != n:
+            raise ValueError(f"efficiency has {len(self.efficiency)} values for {n} gears")
+        if self.shift == "schedule":
+            if self.upshift_speeds_mps is None or len(self.upshift_speeds_mps) != n - 1:
+                raise ValueError(f"shift = 'schedule' needs upshift_speeds_mps with {n - 1} increasing speeds")
+            s = self.upshift_speeds_mps
+            if any(b <= a for a, b in zip(s, s[1:])):
+                raise ValueError("upshift_speeds_mps must increase")
+        if self.model == "map" and not self.loss_map:
+            raise ValueError("model = 'map' needs loss_map")
+        return self
+
+
+class MotorMap(Strict):
+    model: Literal["map"]
+    efficiency_map: str = Field(description="bundled name or path: speed_radps,torque_nm,efficiency")
+    envelope: str = Field(description="bundled name or path: speed_radps,max_torque_nm,min_torque_nm")
+    peak_torque_nm: Pos | None = Field(None, description="scale the map to this peak torque")
+    peak_power_w: Pos | None = Field(None, description="scale the map to this peak power")
+    max_power_w: Pos | None = None
+    max_regen_power_w: Pos | None = None
+    max_speed_radps: Pos | None = None
+    inertia_kgm2: NonNeg = 0.0
+    out_of_range: Literal["clip", "extrapolate"] = "clip"
+
+    @model_validator(mode="after")
+    def _scale(self):
+        if self.peak_torque_nm is not None and self.peak_power_w is not None:
+            raise ValueError("give peak_torque_nm or peak_power_w, not both")
+        return self
+
+
+class MotorLossModel(Strict):
+    model: Literal["loss_model"]
+    k_copper_w_per_nm2: NonNeg
+    k_iron_w_per_radps: NonNeg = 0.0
+    k_windage_w_per_radps3: NonNeg = 0.0
+    constant_loss_w: NonNeg = 0.0
+    max_torque_nm: Pos
+    max_power_w: Pos
+    max_speed_radps: Pos
+    inertia_kgm2: NonNeg = 0.0
+
+
+class MotorDC(Strict):
+    model: Literal["dc"]
+    back_emf_v_per_krpm: Pos = Field(description="back-EMF constant, V per 1000 rpm (DC-equivalent)")
+    resistance_ohm: Pos = Field(description="armature (DC-equivalent) resistance")
+    no_load_current_a: NonNeg = 0.0
+    max_current_a: Pos
+    controller_efficiency: Eff = 1.0
+    inductance_h: NonNeg | None = Field(None, description="recorded only: no effect in a quasi-static model")
+    pole_pairs: Annotated[int, Field(ge=1)] | None = Field(None, description="recorded only")
+    max_speed_radps: Pos | None = None
+    inertia_kgm2: NonNeg = 0.0
+
+
+Motor = Annotated[Union[MotorMap, MotorLossModel, MotorDC], Field(discriminator="model")]
+
+
+class Engine(Strict):
+    model: Literal["map"] = "map"
+    fuel_map: str = Field(description="bundled name or path: speed_radps,torque_nm,fuel_rate_gps (or bsfc_gpkwh)")
+    envelope: str = Field(description="bundled name or path: speed_radps,max_torque_nm,closed_throttle_torque_nm")
+    peak_torque_nm: Pos | None = None
+    peak_power_w: Pos | None = None
+    idle_speed_radps: Pos
+    launch_speed_radps: Pos | None = None
+    idle_fuel_rate_gps: NonNeg | None = None
+    max_speed_radps: Pos | None = None
+    fuel: Literal["gasoline", "diesel", "custom"] = "gasoline"
+    lhv_jpkg: Pos | None = None
+    density_kgpl: Pos | None = None
+    co2_gpg: Pos | None = Field(None, description="g CO2 per g fuel")
+    fuel_cut: bool = True
+    stop_at_standstill: bool = False
+    inertia_kgm2: NonNeg = 0.0
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.peak_torque_nm is not None and self.peak_power_w is not None:
+            raise ValueError("give peak_torque_nm or peak_power_w, not both")
+        if self.fuel == "custom" and None in (self.lhv_jpkg, self.density_kgpl, self.co2_gpg):
+            raise ValueError("fuel = 'custom' needs lhv_jpkg, density_kgpl and co2_gpg")
+        return self
+
+
+class Battery(Strict):
+    model: Literal["rint", "rc", "kibam"] = Field("rint", description="rint: internal resistance; rc: Thevenin "
+                                                  "with RC branches; kibam: kinetic two-well model")
+    rc_r_ohm: list[Pos] | None = Field(None, description="rc: branch resistances per cell, ohm")
+    rc_tau_s: list[Pos] | None = Field(None, description="rc: branch time constants, s")
+    kibam_c: Annotated[float, Field(gt=0, le=1)] | None = Field(None, description="kibam: available-well fraction")
+    kibam_k_per_s: Pos | None = Field(None, description="kibam: rate constant k (Manwell & McGowan), 1/s")
+    cell: str = Field(description="bundled name or path: temperature_c,soc,ocv_v,r_discharge_ohm,r_charge_ohm,capacity_ah,coulombic_efficiency")
+    cells_series: Annotated[int, Field(ge=1)]
+    cells_parallel: Annotated[int, Field(ge=1)] = 1
+    capacity_ah: Pos | None = Field(None, description="per cell; default from the table")
+    coulombic_efficiency: Eff | None = None
+    temperature_c: float = 25.0
+    soc_init: Frac = 0.9
+    soc_min: Frac = 0.0
+    soc_max: Frac = 1.0
+    max_discharge_power_w: Pos | None = None
+    max_charge_power_w: Pos | None = None
+    max_current_a: Pos | None = None
+    min_cell_voltage_v: NonNeg | None = None
+    max_cell_voltage_v: Pos | None = None
+    cell_mass_kg: Pos | None = Field(None, description="if given, the pack mass is added to chassis.mass_kg")
+
+    @model_validator(mode="after")
+    def _window(self):
+        if self.model == "rc":
+            if not self.rc_r_ohm or not self.rc_tau_s or len(self.rc_r_ohm) != len(self.rc_tau_s):
+                raise ValueError("model = 'rc' needs rc_r_ohm and rc_tau_s lists of the same length (1 or 2 branches)")
+        elif self.rc_r_ohm is not None or self.rc_tau_s is not None:
+            raise ValueError("rc_r_ohm and rc_tau_s apply only to model = 'rc'")
+        if self.model == "kibam":
+            if self.kibam_c is None or self.kibam_k_per_s is None:
+                raise ValueError("model = 'kibam' needs kibam_c and kibam_k_per_s")
+        elif self.kibam_c is not None or self.kibam_k_per_s is not None:
+            raise ValueError("kibam_c and kibam_k_per_s apply only to model = 'kibam'")
+        if self.soc_min >= self.soc_max:
+            raise ValueError(f"soc_min ({self.soc_min}) must be below soc_max ({self.soc_max})")
+        if not self.soc_min <= self.soc_init <= self.soc_max:
+            raise ValueError(f"soc_init ({self.soc_init}) must lie in [soc_min, soc_max]")
+        return self
+
+
+class Brakes(Strict):
+    regen_share: Frac = Field(1.0, description="share of braking on the driven axle, available for regeneration")
+    regen_min_speed_mps: NonNeg = 0.0
+    regen_max_power_w: Pos | None = Field(None, description="at the machine shaft")
+    regen_max_torque_nm: Pos | None = Field(None, description="at the machine shaft")
+
+
+class Accessories(Strict):
+    electrical_power_w: NonNeg = 0.0
+    mechanical_power_w: NonNeg = 0.0
+    alternator_efficiency: Eff = 1.0
+
+
+class Charger(Strict):
+    """Charger from the wall (AC) to the battery terminals (DC): ``E_ac = E_dc / η`` (see qsim.stages.charger).
+
+    ``model = "constant"``: one efficiency. ``model = "table"``: efficiency against the DC charging
+    power, lists ``dc_power_w`` and ``efficiency`` (linear interpolation, clamped at the ends).
+    """
+
+    model: Literal["constant", "table"] = "constant"
+    efficiency: Eff | list[Eff] = Field(description="DC energy out / AC energy in; a list for model = 'table'")
+    dc_power_w: list[Pos] | None = Field(None, description="model = 'table': DC powers of the efficiency list, W")
+    charge_power_w: Pos = Field(7000.0, description="DC power into the battery terminals while recharging, W "
+                                "(capped by battery.max_charge_power_w)")
+
+    @model_validator(mode="after")
+    def _table(self):
+        if self.model == "constant":
+            if isinstance(self.efficiency, list) or self.dc_power_w is not None:
+                raise ValueError("model = 'constant' takes one efficiency and no dc_power_w; "
+                                 "use model = 'table' for efficiency against power")
+            return self
+        if not isinstance(self.efficiency, list) or self.dc_power_w is None:
+            raise ValueError("model = 'table' needs the lists dc_power_w and efficiency")
+        if len(self.dc_power_w) != len(self.efficiency) or len(self.dc_power_w) < 2:
+            raise ValueError(f"dc_power_w ({len(self.dc_power_w)} values) and efficiency "
+                             f"({len(self.efficiency)} values) need the same length, at least 2")
+        if any(b <= a for a, b in zip(self.dc_power_w, self.dc_power_w[1:])):
+            raise ValueError("dc_power_w must increase")
+        return self
+
+
+class AuxHvac(Strict):
+    """Cabin heating/cooling (see qsim.stages.auxiliaries): steady heat balance UA·ΔT + ventilation − gains."""
+
+    heating: Literal["resistive", "heat_pump", "waste_heat", "none"] = "resistive"
+    cooling: bool = True
+    set_point_c: float = Field(21.0, description="cabin set-point, °C")
+    ambient_temp_c: float = Field(20.0, description="ambient, °C, where the cycle has no ambient_temp_c column")
+    ua_w_per_k: NonNeg = Field(100.0, description="cabin conductance to ambient, W/K")
+    ventilation_kgps: NonNeg = Field(0.03, description="fresh-air mass flow, kg/s")
+    solar_gain_w: NonNeg = 0.0
+    occupant_heat_w: NonNeg = 0.0
+    deadband_k: NonNeg = 0.0
+    heater_efficiency: Eff = 0.95
+    heat_pump_cop_at_0c: Pos = 2.5
+    heat_pump_cop_per_k: float = Field(0.05, description="COP change per K of ambient")
+    heat_pump_min_ambient_c: float = Field(-10.0, description="below this the resistive heater runs")
+    cooling_cop: Pos = 2.5
+    blower_w: NonNeg = 150.0
+    max_heating_w: Pos | None = Field(None, description="heater thermal capacity, W (default: unlimited)")
+    max_cooling_w: Pos | None = Field(None, description="A/C thermal capacity, W (default: unlimited)")
+
+
+class AuxLighting(Strict):
+    """Lamps: low beam + tail (always, if headlights_on), brake lamps while braking, turn signals at turns."""
+
+    headlights_on: bool = True
+    low_beam_w: NonNeg = 110.0
+    tail_w: NonNeg = 20.0
+    brake_w: NonNeg = 47.0
+    turn_signal_w: NonNeg = Field(47.0, description="one side's indicator lamps while lit, W")
+    turn_signal_duty: Frac = 0.5
+    brake_at_standstill: bool = True
+    turn_curvature_1pm: Pos = Field(1.0 / 30.0, description="|curvature| from which the road turns, 1/m")
+    turn_min_angle_rad: NonNeg = Field(0.5235987755982988, description="heading change that makes a turn, rad")
+    turn_lead_s: NonNeg = Field(3.0, description="signal on this long before the turn, s")
+
+
+class AuxSteering(Strict):
+    """Electric power steering: P = P_standby + M_park·v_h²/(v_h²+v²)·|dδ_sw/dt|/η."""
+
+    wheelbase_m: Pos = 2.7
+    steering_ratio: Pos = 15.0
+    park_torque_nm: NonNeg = Field(50.0, description="rack load at the steering wheel when parking, N m")
+    half_speed_mps: Pos = 5.0
+    efficiency: Eff = 0.7
+    standby_w: NonNeg = 10.0
+
+
+class AuxOther(Strict):
+    power_w: NonNeg = Field(description="constant electric load (infotainment, control units), W")
+
+
+class Auxiliaries(Strict):
+    """Auxiliary subsystems, each its own audit line (see qsim.stages.auxiliaries)."""
+
+    hvac: AuxHvac | None = None
+    lighting: AuxLighting | None = None
+    steering: AuxSteering | None = None
+    other: AuxOther | None = None
+
+
+class PowerNetAlternator(Strict):
+    """Engine-driven alternator: efficiency map over alternator speed × electric output, output limit."""
+
+    efficiency_map: str = Field("ALT_14V_120A_efficiency", description="map (speed_radps, electric_power_w, efficiency)")
+    output_limit: str = Field("ALT_14V_120A_output_limit", description="curve (speed_radps, max_power_w)")
+    pulley_ratio: Pos = Field(2.5, description="alternator speed / engine speed")
+    power_scale: Pos = Field(1.0, description="scales the map's power axis and the output limit (other ratings)")
+
+
+class PowerNetBattery(Strict):
+    """Low-voltage battery, Rint: OCV linear in SOC, constant internal resistance."""
+
+    nominal_voltage_v: Literal[12, 42] = Field(12, description="12 V or 42 V power net")
+    capacity_ah: Pos = 70.0
+    resistance_ohm: Pos | None = Field(None, description="internal resistance, Ω; default 8 mΩ × (V/12)")
+    ocv_empty_v: Pos | None = Field(None, description="OCV at SOC 0, V; default 11.8 V × (V/12)")
+    ocv_full_v: Pos | None = Field(None, description="OCV at SOC 1, V; default 12.7 V × (V/12)")
+    soc_init: Frac = 0.8
+    soc_min: Frac = Field(0.6, description="lower end of the SOC window of the braking-charge rule")
+    soc_max: Frac = Field(0.9, description="upper end of the SOC window of the braking-charge rule")
+    max_charge_power_w: Pos = Field(700.0, description="charge acceptance at the terminals, W")
+
+    @model_validator(mode="after")
+    def _window(self):
+        if not self.soc_min < self.soc_max:
+            raise ValueError(f"soc_min ({self.soc_min:g}) must be below soc_max ({self.soc_max:g})")
+        if self.ocv_empty_v is not None and self.ocv_full_v is not None and not self.ocv_empty_v < self.ocv_full_v:
+            raise ValueError("ocv_empty_v must be below ocv_full_v")
+        return self
+
+
+class PowerNet(Strict):
+    """Conventional car's low-voltage power net (see qsim.powertrains.power_net): alternator, LV battery, loads.
+
+    With it, every electric load (accessories.electrical_power_w, the [auxiliaries] and loads_w) is fed
+    from the LV bus through the alternator map; accessories.alternator_efficiency is not used."""
+
+    mode: Literal["regulated", "braking_charge"] = Field(
+        "regulated", description="regulated: the alternator follows the load; braking_charge: charges while braking")
+    loads_w: NonNeg = Field(0.0, description="lumped electric loads (control units, pumps, fans, …), W")
+    alternator: PowerNetAlternator = PowerNetAlternator()
+    battery: PowerNetBattery = PowerNetBattery()
+
+
+class Genset(Strict):
+    """Engine–generator set of a series hybrid (see qsim.stages.genset): the engine drives the [generator]."""
+
+    speed_ratio: Pos = Field(1.0, description="generator speed / engine speed")
+    min_power_w: NonNeg = Field(0.0, description="lowest electric output while running, W")
+    max_power_w: Pos | None = Field(None, description="highest electric output, W; default: the operating line's maximum")
+    min_on_time_s: NonNeg = Field(0.0, description="once started, the engine runs at least this long, s")
+    min_off_time_s: NonNeg = Field(0.0, description="once stopped, the engine stays off at least this long, s")
+    start_fuel_g: NonNeg = Field(0.0, description="fuel penalty per engine start, g")
+    line_points: Annotated[int, Field(ge=11, le=5001)] = Field(401, description="power nodes of the operating line")
+
+    @model_validator(mode="after")
+    def _range(self):
+        if self.max_power_w is not None and self.min_power_w >= self.max_power_w:
+            raise ValueError(f"empty genset power range: min_power_w ({self.min_power_w:g}) must be below "
+                             f"max_power_w ({self.max_power_w:g})")
+        return self
+
+
+def _hysteresis(model):
+    if model.soc_low >= model.soc_high:
+        raise ValueError(f"soc_low ({model.soc_low}) must be below soc_high ({model.soc_high})")
+    return model
+
+
+class ThermostatControl(Strict):
+    """Genset on below soc_low until above soc_high, at power_w (default: best-efficiency point)."""
+
+    soc_low: Frac = 0.5
+    soc_high: Frac = 0.7
+    power_w: Pos | None = Field(None, description="genset electric output while on, W; default: best efficiency")
+
+    _check = model_validator(mode="after")(_hysteresis)
+
+
+class PowerFollowerControl(Strict):
+    """Genset follows the bus demand (+ charge_power_w below soc_low until above soc_high)."""
+
+    soc_low: Frac = 0.5
+    soc_high: Frac = 0.7
+    on_power_w: NonNeg | None = Field(None, description="demand from which the genset runs, W; default: lowest "
+                                      "power at 90 % of the genset's best efficiency")
+    charge_power_w: NonNeg | None = Field(None, description="added to the demand while charging, W; default: "
+                                          "half the best-efficiency power")
+
+    _check = model_validator(mode="after")(_hysteresis)
+
+
+class EcmsControl(Strict):
+    equivalence_factor: Pos | None = Field(None, description="fixed s; default: found so that the cycle ends "
+                                           "charge-sustaining")
+    soc_penalty: NonNeg = Field(0.0, description="k of s(SOC) = s·(1 - k·((SOC - soc_target)/(window/2))^3); 0 = off")
+
+
+class DpControl(Strict):
+    soc_grid_points: Annotated[int, Field(ge=11, le=20001)] = 500
+    soc_min: Frac | None = Field(None, description="grid window; default: battery.soc_min")
+    soc_max: Frac | None = Field(None, description="grid window; default: battery.soc_max")
+    engine_state: bool | None = Field(None, description="carry the engine state; default: when the genset has a "
+                                      "start penalty or minimum on/off times")
+
+    @model_validator(mode="after")
+    def _window(self):
+        if self.soc_min is not None and self.soc_max is not None and self.soc_min >= self.soc_max:
+            raise ValueError(f"soc_min ({self.soc_min}) must be below soc_max ({self.soc_max})")
+        return self
+
+
+class Control(Strict):
+    """Supervisory control of a series hybrid (see qsim.strategies.registry)."""
+
+    strategy: Literal["thermostat", "power_follower", "ecms", "dp"] = "thermostat"
+    soc_target: Frac | None = Field(None, description="SOC the strategies sustain; default: battery.soc_init")
+    soc_iteration: bool = Field(False, description="rule strategies: iterate the initial SOC until the cycle "
+                                "ends where it started")
+    cs_tolerance_soc: Annotated[float, Field(gt=0, le=0.2)] = Field(
+        0.005, description="|SOC_end - SOC_start| counted as charge-sustaining")
+    power_levels: Annotated[int, Field(ge=2, le=2000)] = Field(
+        32, description="genset power levels (min to max power) that ecms and dp choose from")
+    thermostat: ThermostatControl = ThermostatControl()
+    power_follower: PowerFollowerControl = PowerFollowerControl()
+    ecms: EcmsControl = EcmsControl()
+    dp: DpControl = DpControl()
+
+
+class VehicleSpec(Strict):
+    schema_version: int
+    name: str
+    description: str = ""
+    powertrain: Literal["bev", "conventional", "series_hev"]
+    chassis: Chassis
+    road_load: Annotated[Union[RoadLoadPhysical, RoadLoadCoastdown], Field(discriminator="model")]
+    wheel: Wheel
+    final_drive: FinalDrive
+    gearbox: Gearbox | None = None
+    motor: Motor | None = None
+    engine: Engine | None = None
+    battery: Battery | None = None
+    brakes: Brakes = Brakes()
+    accessories: Accessories = Accessories()
+    auxiliaries: Auxiliaries | None = None
+    power_net: PowerNet | None = Field(None, description="conventional: low-voltage power net")
+    charger: Charger | None = None
+    generator: Motor | None = Field(None, description="series_hev: the genset's generator (with its inverter)")
+    genset: Genset | None = Field(None, description="series_hev: engine-generator coupling and limits")
+    control: Control | None = Field(None, description="series_hev: supervisory strategy")
+
+    @model_validator(mode="after")
+    def _components(self):
+        need = {"bev": ("motor", "battery"), "conventional": ("engine", "gearbox"),
+                "series_hev": ("motor", "battery", "engine", "generator")}[self.powertrain]
+        for comp in need:
+            if getattr(self, comp) is None:
+                raise ValueError(f"powertrain '{self.powertrain}' needs a [{comp}] section")
+        if self.powertrain == "bev" and self.engine is not None:
+            raise ValueError("a 'bev' has no [engine]; remove it or change the powertrain")
+        if self.powertrain == "conventional" and (self.motor is not None or self.battery is not None):
+            raise ValueError("a 'conventional' powertrain has no traction [motor] or [battery]")
+        if self.power_net is not None and self.powertrain != "conventional":
+            raise ValueError("[power_net] models a conventional car's alternator and LV battery; remove it or "
+                             "set powertrain = 'conventional'")
+        if self.chassis.mass_kg is None:
+            rl = self.road_load
+            if not (rl.model == "coastdown" and rl.test_mass_kg is not None):
+                raise ValueError("chassis.mass_kg is required (or road_load.test_mass_kg with model = 'coastdown')")
+        if self.powertrain != "series_hev":
+            for comp in ("generator", "genset", "control"):
+                if getattr(self, comp) is not None:
+                    raise ValueError(f"[{comp}] belongs to a series hybrid; remove it or set powertrain = 'series_hev'")
+        else:
+            _check_control_window(self.control or Control(), self.battery)
+        return self
+
+
+def _check_control_window(c: Control, b: Battery) -> None:
+    """The strategies' SOC thresholds must lie inside the battery's SOC window."""
+    keys = [("control.thermostat.soc_low", c.thermostat.soc_low), ("control.thermostat.soc_high", c.thermostat.soc_high),
+            ("control.power_follower.soc_low", c.power_follower.soc_low),
+            ("control.power_follower.soc_high", c.power_follower.soc_high), ("control.soc_target", c.soc_target),
+            ("control.dp.soc_min", c.dp.soc_min), ("control.dp.soc_max", c.dp.soc_max)]
+    for key, v in keys:
+        if v is not None and not b.soc_min <= v <= b.soc_max:
+            raise ValueError(f"{key} ({v}) lies outside the battery's SOC window [battery.soc_min, battery.soc_max] "
+                             f"= [{b.soc_min}, {b.soc_max}]")

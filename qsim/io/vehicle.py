@@ -1,0 +1,662 @@
+"""Vehicle files: load a TOML, validate it against :mod:`qsim.io.schema`, and build stage parameters.
+
+Validation happens here, at the edge, and every error names the file and the dotted key path:
+``vehicles/x.toml: motor.max_current_a must be > 0 (got -5)``. Maps referenced by a vehicle are
+resolved relative to the vehicle file first, then as bundled names.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from qsim.io import schema
+from qsim.stages.accessories import AccessoryParams
+from qsim.stages.auxiliaries import from_spec as aux_from_spec
+from qsim.battery.rint import CellTable, RintParams
+from qsim.stages.brakes import BrakeParams
+from qsim.stages.driveline import GearStageParams
+from qsim.core.errors import MapError, QsimError, VehicleError, did_you_mean, read_text_file
+from qsim.core.maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
+from qsim.stages.motor import MotorParams
+from qsim.io.resources import locate, resolve
+from qsim.stages.roadload import RoadLoadParams
+from qsim.stages.wheel import WheelParams
+
+if TYPE_CHECKING:  # (qsim.stages.engine is imported where an engine is built: a battery-electric run never loads it)
+    from qsim.stages.engine import EngineParams
+
+FUELS = {  # LHV J/kg, density kg/L, g CO2 per g fuel (carbon mass fraction × 44/12)
+    "gasoline": (42.6e6, 0.749, 3.17),  # ADVISOR fc_fuel_lhv 42600 J/g, 749 g/L; EU reference fuel 86.5 % C
+    "diesel": (43.0e6, 0.835, 3.16),  # 86.2 % C (EN 590 typical)
+}
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A validated vehicle with its stage parameters built (immutable)."""
+
+    name: str
+    powertrain: str
+    spec: schema.VehicleSpec
+    raw: dict[str, Any]
+    source: str
+    sha256: str
+    road: RoadLoadParams  # rotating_mass_kg per gear, shape (G,)
+    wheel: WheelParams
+    brakes: BrakeParams
+    final_drive_ratio: float
+    final_drive: GearStageParams
+    gear_ratios: np.ndarray  # (G,), ones for a vehicle without gearbox
+    gearbox: GearStageParams  # efficiency per gear, shape (G,)
+    shift: str
+    upshift_speeds_mps: np.ndarray | None
+    accessories: AccessoryParams
+    motor: MotorParams | None = None
+    engine: EngineParams | None = None
+    battery: RintParams | None = None
+    battery_model: Any = None  # RCParams / KibamParams for the rc and kibam models (None: rint)
+    soc_init: float = 0.0
+    regen_max_torque_nm: float = np.inf
+    derived: dict[str, float] = field(default_factory=dict)
+    auxiliaries: Any = None  # qsim.stages.auxiliaries.AuxParams, or None without [auxiliaries]
+    generator: MotorParams | None = None  # series_hev: the genset's generator
+    genset: Any = None  # series_hev: qsim.stages.genset.GensetParams (with its operating line)
+    control: Any = None  # series_hev: qsim.io.schema.Control (the supervisory strategy and its parameters)
+    power_net: Any = None  # conventional: qsim.powertrains.power_net.PowerNetParams, or None without [power_net]
+
+    @property
+    def test_mass_kg(self) -> float:
+        return float(self.road.mass_kg)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading and validation
+
+
+# pydantic names the branch of a union in the error location ("list[...]", "constrained-float",
+# the tag of a discriminated union); these say nothing to the user and are left out of key paths
+_UNION_TAGS = {"physical", "coastdown", "map", "loss_model", "dc"}
+
+
+def _format_loc(loc: tuple) -> str:
+    parts: list[str] = []
+    for item in loc:
+        if isinstance(item, int):
+            parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
+        elif item in _UNION_TAGS and parts and parts[-1] in ("road_load", "motor", "generator"):
+            continue
+        elif isinstance(item, str) and (item.startswith("function-") or item.startswith("constrained-")
+                                         or "[" in item or item in ("float", "int", "str", "bool", "list")):
+            continue
+        else:
+            parts.append(str(item))
+    return ".".join(parts)
+
+
+def _model_for(loc: tuple):
+    """The pydantic model class at a location, for 'did you mean' suggestions."""
+    model: Any = schema.VehicleSpec
+    for item in loc[:-1]:
+        if isinstance(item, int):
+            continue
+        if item in ("physical",):
+            model = schema.RoadLoadPhysical
+            continue
+        if item == "coastdown":
+            model = schema.RoadLoadCoastdown
+            continue
+        if item in ("map", "loss_model", "dc") and model is None:
+            continue
+        fields = getattr(model, "model_fields", {})
+        if item in fields:
+            ann = fields[item].annotation
+            model = _first_model(ann, item)
+        elif item == "map":
+            model = schema.MotorMap
+        elif item == "loss_model":
+            model = schema.MotorLossModel
+        elif item == "dc":
+            model = schema.MotorDC
+    return model
+
+
+def _first_model(annotation, name):
+    import typing
+    if isinstance(annotation, type) and issubclass(annotation, schema.BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        m = _first_model(arg, name)
+        if m is not None:
+            return m
+    return None
+
+
+def _pydantic_error(exc, label: str) -> VehicleError:
+    # an unknown key first: a misspelt required key is also reported missing, and the
+    # "did you mean" of the unknown one is the useful message; then the most specific (deepest)
+    # location, e.g. the bad list item rather than "not a float" for a float-or-list key
+    errors = sorted(exc.errors(), key=lambda e: (e.get("type") != "extra_forbidden", -len(e.get("loc", ()))))
+    err = errors[0]
+    loc = tuple(err.get("loc", ()))
+    path = _format_loc(loc)
+    kind = err.get("type", "")
+    ctx = err.get("ctx") or {}
+    got = err.get("input")
+    if kind == "extra_forbidden":
+        model = _model_for(loc)
+        choices = list(getattr(model, "model_fields", {}).keys()) if model else []
+        hint = did_you_mean(str(loc[-1]), choices)
+        fix = hint or (f"known keys here: {', '.join(choices)}" if choices else "remove it")
+        return VehicleError(f"unknown key {path}", file=label, fix=fix)
+    if kind == "missing":
+        return VehicleError(f"missing key {path}", file=label, fix="add it (see 'qsim schema')")
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
+        bound = next(iter(ctx.values()))
+        return VehicleError(f"{path} must be {op} {bound} (got {got!r})", file=label, fix="correct the value")
+    if kind == "literal_error":
+        return VehicleError(f"{path}: {got!r} is not one of {ctx.get('expected')}", file=label,
+                            fix="use one of the listed values")
+    if kind == "union_tag_invalid":
+        return VehicleError(f"{path}.model: {ctx.get('tag')!r} is not one of {ctx.get('expected_tags')}",
+                            file=label, fix="name the stage's model explicitly")
+    if kind == "union_tag_not_found":
+        return VehicleError(f"{path}: missing key model", file=label,
+                            fix="name the stage's model, e.g. model = \"physical\"")
+    if kind == "value_error":
+        msg = str(err.get("msg", "")).removeprefix("Value error, ")
+        where = f"{path}: " if path else ""
+        return VehicleError(f"{where}{msg}", file=label, fix="correct the vehicle file")
+    if kind.endswith("_type") or kind.endswith("_parsing"):
+        want = {"int": "an integer", "float": "a number", "string": "a string", "bool": "true or false",
+                "list": "a list", "dict": "a table", "model": "a table"}.get(kind.split("_")[0], kind.split("_")[0])
+        return VehicleError(f"{path} must be {want} (got {got!r})", file=label, fix="correct the type")
+    if kind == "too_short":
+        return VehicleError(f"{path} must not be empty", file=label, fix="give at least one value")
+    return VehicleError(f"{path}: {err.get('msg')}", file=label, fix="see 'qsim schema'")
+
+
+def set_dotted(raw: dict[str, Any], key: str, value: Any) -> None:
+    """Set ``raw["a"]["b"] = value`` for key ``"a.b"`` (creating tables as needed)."""
+    parts = key.split(".")
+    node = raw
+    for part in parts[:-1]:
+        nxt = node.get(part)
+        if nxt is None:
+            nxt = node[part] = {}
+        if not isinstance(nxt, dict):
+            raise VehicleError(f"{key}: '{part}' is a value, not a table", fix="check the key path")
+        node = nxt
+    node[parts[-1]] = value
+
+
+def read_vehicle_toml(path: Path) -> tuple[dict[str, Any], bytes]:
+    label = str(path)
+    text, data = read_text_file(path, VehicleError, "TOML", "a vehicle .toml file")
+    if not text.strip():
+        raise VehicleError("empty file", file=label, fix="see the bundled vehicles ('qsim vehicles') for examples")
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise VehicleError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
+    return raw, data
+
+
+def load_vehicle(name_or_path: str | Path | Vehicle, overrides: dict[str, Any] | None = None) -> Vehicle:
+    """Load a vehicle from a path or a bundled name, optionally with dotted-key overrides."""
+    if isinstance(name_or_path, Vehicle):
+        if not overrides:
+            return name_or_path
+        # (build_vehicle copies the raw dict before it sets the overrides: the base is left as it is)
+        return build_vehicle(name_or_path.raw, name_or_path.source, overrides=overrides, digest=name_or_path.sha256)
+    try:
+        path = resolve(name_or_path, "vehicles")
+    except QsimError as exc:
+        raise VehicleError(exc.what, file=exc.file, fix=exc.fix) from None
+    raw, data = read_vehicle_toml(path)
+    return build_vehicle(raw, str(path), overrides=overrides, digest=hashlib.sha256(data).hexdigest())
+
+
+def validate_spec(raw: dict[str, Any], label: str) -> schema.VehicleSpec:
+    from pydantic import ValidationError
+
+    version = raw.get("schema_version")
+    if version is None:
+        raise VehicleError("missing key schema_version", file=label,
+                           fix=f"add schema_version = {schema.SCHEMA_VERSION} at the top")
+    if isinstance(version, int) and version < schema.SCHEMA_VERSION:
+        raise VehicleError(f"schema_version {version} is older than this qsim's {schema.SCHEMA_VERSION}",
+                           file=label, fix="see 'Vehicle files → migration' in the README")
+    if isinstance(version, int) and version > schema.SCHEMA_VERSION:
+        raise VehicleError(f"schema_version {version} is newer than this qsim's {schema.SCHEMA_VERSION}",
+                           file=label, fix="upgrade qsim")
+    try:
+        return schema.VehicleSpec.model_validate(raw)
+    except ValidationError as exc:
+        raise _pydantic_error(exc, label) from None
+
+
+def copy_tree(value: Any) -> Any:
+    """A copy of a parsed TOML value: its tables and arrays copied, the leaves (numbers, strings,
+    booleans, dates: immutable) shared — what ``copy.deepcopy`` gives, several times faster."""
+    if isinstance(value, dict):
+        return {k: copy_tree(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [copy_tree(v) for v in value]
+    return value if isinstance(value, (str, int, float, bool, type(None))) else copy.deepcopy(value)
+
+
+def build_vehicle(raw: dict[str, Any], label: str, overrides: dict[str, Any] | None = None,
+                  digest: str = "") -> Vehicle:
+    """Validate a raw vehicle dict and build the stage parameters."""
+    raw = copy_tree(raw)
+    for key, value in (overrides or {}).items():
+        set_dotted(raw, key, copy_tree(value))
+    spec = validate_spec(raw, label)
+    base = Path(label).parent if label else Path(".")
+    try:
+        return _build(spec, raw, label, base, digest)
+    except QsimError as exc:
+        raise exc.with_file(label) from None
+
+
+# --------------------------------------------------------------------------------------------
+# Maps referenced by vehicles (cached by resolved path and modification time). The cached arrays are
+# shared by every vehicle that uses the file, so they are made read-only: a stage that wrote into
+# one would silently change every later run.
+
+
+def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
+@lru_cache(maxsize=128)
+def _motor_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cols = read_table(Path(path), ("speed_radps", "torque_nm", "efficiency"))
+    w, t, eta = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["efficiency"],
+                               ("speed_radps", "torque_nm", "efficiency"), path)
+    bad = ~((eta > 0.0) & (eta <= 1.0))
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise MapError(f"efficiency {eta[i, j]:g} at speed_radps={w[i]:g}, torque_nm={t[j]:g} is outside (0, 1]",
+                       file=path, fix="efficiencies must be in (0, 1]")
+    return _frozen(w, t, efficiency_to_loss(w, t, eta))
+
+
+@lru_cache(maxsize=128)
+def _envelope(path: str, mtime: float, second: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cols = read_table(Path(path), ("speed_radps", "max_torque_nm", second))
+    check_increasing(cols["speed_radps"], "speed_radps", path)
+    return _frozen(cols["speed_radps"], cols["max_torque_nm"], cols[second])
+
+
+@lru_cache(maxsize=128)
+def _fuel_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fuel-rate grid in g/s, from a ``fuel_rate_gps`` map or a ``bsfc_gpkwh`` (BSFC) map.
+
+    A BSFC map gives ``ṁ = BSFC·T·ω / 3.6e6``; it says nothing at zero power, so its torque and speed
+    axes must start above zero (the engine stage continues the fuel rate linearly below the lowest
+    torque).
+    """
+    header = Path(path).read_text(encoding="utf-8", errors="replace").lstrip().splitlines()[0]
+    if "fuel_rate_gps" not in header and "bsfc_gpkwh" in header:
+        cols = read_table(Path(path), ("speed_radps", "torque_nm", "bsfc_gpkwh"))
+        w, t, bsfc = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["bsfc_gpkwh"],
+                                    ("speed_radps", "torque_nm", "bsfc_gpkwh"), path)
+        if w[0] <= 0 or t[0] <= 0:
+            raise MapError("a BSFC map needs speed_radps and torque_nm above 0", file=path,
+                           fix="drop the zero-speed and zero-torque rows, or give fuel_rate_gps instead")
+        if np.any(bsfc <= 0):
+            raise MapError("bsfc_gpkwh must be > 0", file=path, fix="correct the map")
+        return _frozen(w, t, bsfc * w[:, None] * t[None, :] / 3.6e6)
+    cols = read_table(Path(path), ("speed_radps", "torque_nm", "fuel_rate_gps"))
+    w, t, f = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["fuel_rate_gps"],
+                             ("speed_radps", "torque_nm", "fuel_rate_gps"), path)
+    if np.any(f < 0):
+        raise MapError("negative fuel rate", file=path, fix="fuel rates must be >= 0")
+    return _frozen(w, t, f)
+
+
+@lru_cache(maxsize=128)
+def _loss_torque_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    cols = read_table(Path(path), ("speed_radps", "torque_nm", "loss_torque_nm"))
+    return _frozen(*grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["loss_torque_nm"],
+                                   ("speed_radps", "torque_nm", "loss_torque_nm"), path))
+
+
+BATTERY_COLUMNS = ("temperature_c", "soc", "ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah",
+                   "coulombic_efficiency")
+
+
+@lru_cache(maxsize=128)
+def _cell_table(path: str, mtime: float, temperature_c: float) -> CellTable:
+    cols = read_table(Path(path), BATTERY_COLUMNS)
+    temps = distinct(cols["temperature_c"])
+    per_t = []
+    for temp in temps:
+        sel = cols["temperature_c"] == temp
+        order = np.argsort(cols["soc"][sel])
+        rows = {k: v[sel][order] for k, v in cols.items()}
+        check_increasing(rows["soc"], f"soc (at temperature_c={temp:g})", path)
+        if np.any(rows["soc"] < 0) or np.any(rows["soc"] > 1):
+            raise MapError(f"soc outside [0, 1] at temperature_c={temp:g}", file=path, fix="give SOC as a fraction")
+        for k in ("ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah"):
+            if np.any(rows[k] <= 0):
+                raise MapError(f"{k} must be > 0 (at temperature_c={temp:g})", file=path, fix="correct the table")
+        ce = rows["coulombic_efficiency"]
+        if np.any((ce <= 0) | (ce > 1)):
+            raise MapError("coulombic_efficiency must be in (0, 1]", file=path, fix="correct the table")
+        per_t.append(rows)
+    # interpolate linearly between the two table temperatures around the requested one (clamped)
+    if temperature_c <= temps[0] or temps.size == 1:
+        i0 = i1 = 0 if temperature_c <= temps[0] else temps.size - 1
+        w = 0.0
+    elif temperature_c >= temps[-1]:
+        i0 = i1 = temps.size - 1
+        w = 0.0
+    else:
+        i1 = int(np.searchsorted(temps, temperature_c))
+        i0 = i1 - 1
+        w = (temperature_c - temps[i0]) / (temps[i1] - temps[i0])
+    a, b = per_t[i0], per_t[i1]
+    soc = distinct(np.concatenate((a["soc"], b["soc"])))  # (np.union1d)
+    lo, hi = max(a["soc"][0], b["soc"][0]), min(a["soc"][-1], b["soc"][-1])
+    soc = soc[(soc >= lo) & (soc <= hi)]
+
+    def mix(key: str) -> np.ndarray:
+        return (1 - w) * np.interp(soc, a["soc"], a[key]) + w * np.interp(soc, b["soc"], b[key])
+
+    soc, ocv, r_dis, r_chg = _frozen(soc, mix("ocv_v"), mix("r_discharge_ohm"), mix("r_charge_ohm"))
+    return CellTable(soc=soc, ocv_v=ocv, r_discharge_ohm=r_dis, r_charge_ohm=r_chg, capacity_ah=float(mix("capacity_ah").mean()),
+                     coulombic_efficiency=float(mix("coulombic_efficiency").mean()), source=path)
+
+
+def _file(ref: str, base: Path, key: str) -> tuple[str, float]:
+    try:
+        return locate(ref, "maps", base_dir=base)
+    except QsimError as exc:
+        raise VehicleError(f"{key}: {exc.what}", fix=exc.fix) from None
+
+
+# --------------------------------------------------------------------------------------------
+# Building stage parameters
+
+
+def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: str) -> Vehicle:
+    ch, rl, wh, fd = spec.chassis, spec.road_load, spec.wheel, spec.final_drive
+    derived: dict[str, float] = {}
+
+    motor = engine = battery = None
+    soc_init = 0.0
+    pack_mass = 0.0
+    battery_model = None
+    if spec.battery is not None:
+        battery, pack_mass = _battery(spec.battery, base)
+        soc_init = spec.battery.soc_init
+        battery_model = _battery_model(spec.battery, battery)
+    if spec.motor is not None:
+        motor = _motor(spec.motor, base, battery)
+    if spec.engine is not None:
+        engine = _engine(spec.engine, base)
+    generator = genset = None
+    if spec.generator is not None:
+        generator = _motor(spec.generator, base, battery, key="generator")
+    if spec.powertrain == "series_hev":
+        genset = _genset(spec.genset or schema.Genset(), engine, generator)
+
+    if ch.mass_kg is not None:
+        mass = ch.mass_kg + pack_mass + ch.cargo_mass_kg + ch.driver_mass_kg
+    else:
+        # EPA equivalent test weight (includes its standard payload and the pack); a payload given
+        # on top of it is added like on any other vehicle
+        mass = rl.test_mass_kg + ch.cargo_mass_kg + ch.driver_mass_kg
+
+    gb = spec.gearbox
+    if gb is not None:
+        ratios = np.asarray(gb.ratios, dtype=float)
+        eff = np.asarray(gb.efficiency if isinstance(gb.efficiency, list) else [gb.efficiency] * ratios.size)
+        loss_map = None
+        if gb.model == "map":
+            p, m = _file(gb.loss_map, base, "gearbox.loss_map")
+            x, y, z = _loss_torque_map(p, m)
+            loss_map = Map2D(x, y, z, z_name="loss_torque_nm", source=p)
+        gearbox = GearStageParams(efficiency=eff, spin_loss_w=gb.spin_loss_w, loss_map=loss_map)
+        shift = gb.shift
+        upshift = np.asarray(gb.upshift_speeds_mps) if gb.upshift_speeds_mps else None
+        j_gb = gb.inertia_kgm2
+    else:
+        ratios = np.ones(1)
+        gearbox = GearStageParams()
+        shift, upshift, j_gb = "min_fuel", None, 0.0
+    fd_map = None
+    if fd.model == "map":
+        p, m = _file(fd.loss_map, base, "final_drive.loss_map")
+        x, y, z = _loss_torque_map(p, m)
+        fd_map = Map2D(x, y, z, z_name="loss_torque_nm", source=p)
+    final_drive = GearStageParams(efficiency=fd.efficiency, spin_loss_w=fd.spin_loss_w, loss_map=fd_map)
+
+    # equivalent rotating mass: wheels, final drive, then gearbox + machine at the gearbox input
+    # (a series hybrid's engine is not coupled to the wheels)
+    j_machine = (spec.motor.inertia_kgm2 if spec.motor is not None else 0.0) + (
+        spec.engine.inertia_kgm2 if spec.engine is not None and spec.powertrain != "series_hev" else 0.0)
+    r = wh.radius_m
+    i_fd = fd.ratio
+    fixed = (wh.inertia_kgm2 + fd.inertia_kgm2 * i_fd**2) / r**2
+    per_gear = fixed + (j_gb + j_machine) * (i_fd * ratios) ** 2 / r**2
+    if ch.rotating_mass_kg is not None:
+        m_rot = np.full_like(ratios, ch.rotating_mass_kg)
+        fixed = ch.rotating_mass_kg
+    else:
+        m_rot = per_gear
+    if ratios.size == 1:
+        fixed = float(m_rot[0])  # one ratio: every rotating part keeps its speed ratio to the wheels
+    road = RoadLoadParams(
+        model=rl.model, mass_kg=mass, rotating_mass_kg=m_rot, fixed_rotating_mass_kg=float(fixed),
+        drag_coefficient=getattr(rl, "drag_coefficient", 0.0), frontal_area_m2=getattr(rl, "frontal_area_m2", 0.0),
+        air_density_kgpm3=getattr(rl, "air_density_kgpm3", 1.2),
+        rolling_coefficient=getattr(rl, "rolling_coefficient", 0.0),
+        rolling_coefficient_spm=getattr(rl, "rolling_coefficient_spm", 0.0),
+        coastdown_a_n=getattr(rl, "a_n", 0.0), coastdown_b_nspm=getattr(rl, "b_nspm", 0.0),
+        coastdown_c_ns2pm2=getattr(rl, "c_ns2pm2", 0.0))
+    wheel = WheelParams(radius_m=r, adhesion_coefficient=wh.adhesion_coefficient,
+                        driven_mass_kg=mass * ch.driven_axle_mass_share)
+    br = spec.brakes
+    brakes = BrakeParams(regen_share=br.regen_share, regen_min_speed_mps=br.regen_min_speed_mps)
+    if motor is not None and br.regen_max_power_w is not None:
+        motor = _replace(motor, max_regen_power_w=min(motor.max_regen_power_w, br.regen_max_power_w))
+    acc = spec.accessories
+    accessories = AccessoryParams(electrical_power_w=acc.electrical_power_w,
+                                  mechanical_power_w=acc.mechanical_power_w,
+                                  alternator_efficiency=acc.alternator_efficiency)
+
+    derived["test_mass_kg"] = float(mass)
+    derived["pack_mass_kg"] = float(pack_mass)
+    derived["rotating_mass_kg"] = float(m_rot[0]) if m_rot.size == 1 else float(m_rot.mean())
+    if m_rot.size > 1:
+        for g, mr in enumerate(m_rot, start=1):
+            derived[f"rotating_mass_gear{g}_kg"] = float(mr)
+    if motor is not None:
+        w = np.linspace(0, motor.max_speed_radps if np.isfinite(motor.max_speed_radps) else 1500.0, 400)
+        from qsim.stages.motor import torque_limits
+        tmax, tmin = torque_limits(motor, w)
+        derived["motor_peak_torque_nm"] = float(tmax.max())
+        derived["motor_peak_power_w"] = float((tmax * w).max())
+        derived["motor_peak_regen_power_w"] = float((-tmin * w).max())
+    if engine is not None:
+        w = np.linspace(engine.idle_speed_radps, engine.max_speed_radps, 400)
+        t = engine.max_torque(w) * engine.torque_scale
+        derived["engine_peak_torque_nm"] = float(t.max())
+        derived["engine_peak_power_w"] = float((t * w).max())
+    if battery is not None:
+        derived["battery_capacity_ah"] = battery.capacity_c / 3600.0
+        derived["battery_nominal_voltage_v"] = float(battery.ocv_v(np.asarray(0.5)))
+        derived["battery_energy_j"] = battery.stored_energy_j(0.0, 1.0)
+        derived["battery_usable_energy_j"] = battery.stored_energy_j(battery.soc_min, battery.soc_max)
+    if genset is not None:
+        derived["genset_max_power_w"] = genset.line.max_power_w
+        derived["genset_best_power_w"] = genset.line.best_power_w
+        derived["genset_best_efficiency"] = genset.line.best_efficiency
+    return Vehicle(name=spec.name, powertrain=spec.powertrain, spec=spec, raw=raw, source=label, sha256=digest,
+                   road=road, wheel=wheel, brakes=brakes, final_drive_ratio=fd.ratio, final_drive=final_drive,
+                   gear_ratios=ratios, gearbox=gearbox, shift=shift, upshift_speeds_mps=upshift,
+                   accessories=accessories, motor=motor, engine=engine, battery=battery,
+                   battery_model=battery_model, soc_init=soc_init,
+                   regen_max_torque_nm=br.regen_max_torque_nm or np.inf, derived=derived,
+                   auxiliaries=aux_from_spec(spec.auxiliaries), generator=generator, genset=genset,
+                   control=(spec.control or schema.Control()) if spec.powertrain == "series_hev" else None,
+                   power_net=_power_net(spec.power_net, base))
+
+
+def _power_net(spec, base: Path):
+    if spec is None:  # (no [power_net]: qsim.powertrains.power_net is not even imported)
+        return None
+    from qsim.powertrains.power_net import from_spec
+
+    return from_spec(spec, base)
+
+
+def _replace(obj, **kw):
+    from dataclasses import replace
+    return replace(obj, **kw)
+
+
+def _battery(b: schema.Battery, base: Path) -> tuple[RintParams, float]:
+    p, m = _file(b.cell, base, "battery.cell")
+    table = _cell_table(p, m, float(b.temperature_c))
+    inf = np.inf
+    params = RintParams(
+        cell=table, cells_series=b.cells_series, cells_parallel=b.cells_parallel, soc_min=b.soc_min,
+        soc_max=b.soc_max, max_discharge_power_w=b.max_discharge_power_w or inf,
+        max_charge_power_w=b.max_charge_power_w or inf, max_current_a=b.max_current_a or inf,
+        min_cell_voltage_v=b.min_cell_voltage_v or 0.0, max_cell_voltage_v=b.max_cell_voltage_v or inf,
+        capacity_ah=b.capacity_ah, coulombic_efficiency=b.coulombic_efficiency)
+    pack_mass = (b.cell_mass_kg or 0.0) * b.cells_series * b.cells_parallel
+    return params, pack_mass
+
+
+def _battery_model(b: schema.Battery, rint_params: RintParams):
+    """Parameters of the rc / kibam models (they reuse the Rint pack's tables and limits)."""
+    if b.model == "rc":
+        from qsim.battery.rc import RCParams
+
+        return RCParams(rint=rint_params, r_ohm=tuple(b.rc_r_ohm), tau_s=tuple(b.rc_tau_s))
+    if b.model == "kibam":
+        from qsim.battery.kibam import KibamParams
+
+        return KibamParams(rint=rint_params, c=b.kibam_c, k_per_s=b.kibam_k_per_s)
+    return None
+
+
+@lru_cache(maxsize=128)
+def _motor_maps(path: str, mtime: float, env_path: str, env_mtime: float, policy: str) -> tuple[Map2D, Curve, Curve]:
+    """A map machine's loss map and envelope curves (immutable: shared by every vehicle built from
+    the same files, e.g. a sweep's probe vehicles)."""
+    w, t, loss = _motor_map(path, mtime)
+    ew, tmax, tmin = _envelope(env_path, env_mtime, "min_torque_nm")
+    return (Map2D(w, t, loss, z_name="loss_w", source=path, policy=policy),
+            Curve(ew, tmax, y_name="max_torque_nm", source=env_path),
+            Curve(ew, tmin, y_name="min_torque_nm", source=env_path))
+
+
+@lru_cache(maxsize=128)
+def _envelope_peaks(path: str, mtime: float) -> tuple[float, float, bool]:
+    """A motor envelope's peak torque and peak power on its table points, and whether its signs
+    are right (max ≥ 0, min ≤ 0): per file, not per vehicle built."""
+    ew, tmax, tmin = _envelope(path, mtime, "min_torque_nm")
+    return tmax.max(), (tmax * ew).max(), not (np.any(tmax < 0) or np.any(tmin > 0))
+
+
+def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> MotorParams:
+    inf = np.inf
+    if mo.model == "map":
+        p, m = _file(mo.efficiency_map, base, f"{key}.efficiency_map")
+        pe, me = _file(mo.envelope, base, f"{key}.envelope")
+        peak_torque, peak_power, signs_ok = _envelope_peaks(pe, me)
+        if not signs_ok:
+            raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
+                               fix=f"check {pe}")
+        loss_map, max_torque, min_torque = _motor_maps(p, m, pe, me, mo.out_of_range)
+        scale = 1.0
+        if mo.peak_torque_nm is not None:
+            scale = mo.peak_torque_nm / peak_torque
+        elif mo.peak_power_w is not None:
+            scale = mo.peak_power_w / peak_power
+        return MotorParams(model="map", max_torque=max_torque, min_torque=min_torque, loss_map=loss_map,
+                           torque_scale=scale, max_power_w=mo.max_power_w or inf,
+                           max_regen_power_w=mo.max_regen_power_w or inf,
+                           max_speed_radps=mo.max_speed_radps or float(max_torque.x[-1]))
+    if mo.model == "loss_model":
+        w = np.array([0.0, mo.max_speed_radps])
+        return MotorParams(model="loss_model", max_torque=Curve(w, np.full(2, mo.max_torque_nm)),
+                           min_torque=Curve(w, np.full(2, -mo.max_torque_nm)), max_power_w=mo.max_power_w,
+                           max_regen_power_w=mo.max_power_w, max_speed_radps=mo.max_speed_radps,
+                           k_copper_w_per_nm2=mo.k_copper_w_per_nm2, k_iron_w_per_radps=mo.k_iron_w_per_radps,
+                           k_windage_w_per_radps3=mo.k_windage_w_per_radps3, constant_loss_w=mo.constant_loss_w)
+    # dc machine: K in V·s/rad from V per 1000 rpm; supply voltage from the pack's nominal OCV
+    k = mo.back_emf_v_per_krpm / (1000.0 * 2.0 * np.pi / 60.0)
+    supply = float(battery.ocv_v(np.asarray(0.5))) if battery is not None else inf
+    return MotorParams(model="dc", k_nm_per_a=k, resistance_ohm=mo.resistance_ohm,
+                       no_load_current_a=mo.no_load_current_a, max_current_a=mo.max_current_a,
+                       supply_voltage_v=supply, controller_efficiency=mo.controller_efficiency,
+                       max_speed_radps=mo.max_speed_radps or (supply / k if np.isfinite(supply) else inf))
+
+
+@lru_cache(maxsize=128)
+def _engine_maps(path: str, mtime: float, env_path: str, env_mtime: float) -> tuple[Map2D, Curve, Curve]:
+    """An engine's fuel map, full-load and closed-throttle curves (immutable: shared by every vehicle
+    built from the same files)."""
+    w, t, f = _fuel_map(path, mtime)
+    ew, tmax, tct = _envelope(env_path, env_mtime, "closed_throttle_torque_nm")
+    return (Map2D(w, t, f, z_name="fuel_rate_gps", source=path, policy="extrapolate"),
+            Curve(ew, tmax, y_name="max_torque_nm", source=env_path),
+            Curve(ew, np.minimum(tct, 0.0), y_name="closed_throttle_torque_nm", source=env_path))
+
+
+def _engine(e: schema.Engine, base: Path) -> EngineParams:
+    from qsim.stages.engine import EngineParams
+
+    p, m = _file(e.fuel_map, base, "engine.fuel_map")
+    pe, me = _file(e.envelope, base, "engine.envelope")
+    ew, tmax, _ = _envelope(pe, me, "closed_throttle_torque_nm")
+    fuel_map, max_torque, closed_throttle = _engine_maps(p, m, pe, me)
+    scale = 1.0
+    if e.peak_torque_nm is not None:
+        scale = e.peak_torque_nm / tmax.max()
+    elif e.peak_power_w is not None:
+        scale = e.peak_power_w / (tmax * ew).max()
+    lhv, dens, co2 = FUELS.get(e.fuel, (None, None, None))
+    return EngineParams(
+        fuel_map=fuel_map, max_torque=max_torque, closed_throttle_torque=closed_throttle,
+        idle_speed_radps=e.idle_speed_radps, max_speed_radps=e.max_speed_radps or float(ew[-1]),
+        lhv_jpkg=e.lhv_jpkg or lhv, density_kgpl=e.density_kgpl or dens, co2_gpg=e.co2_gpg or co2,
+        torque_scale=scale, idle_fuel_rate_gps=e.idle_fuel_rate_gps, fuel_cut=e.fuel_cut,
+        launch_speed_radps=e.launch_speed_radps,
+        stop_at_standstill=e.stop_at_standstill)
+
+
+def _genset(g: schema.Genset, engine: EngineParams, generator: MotorParams):
+    """Genset parameters and the least-fuel operating line (qsim.stages.genset); an empty envelope is an error."""
+    from qsim.stages.genset import EmptyEnvelope, GensetParams, cached_operating_line
+
+    try:
+        line = cached_operating_line(engine, generator, g.speed_ratio, max_power_w=g.max_power_w,
+                                     points=g.line_points)
+    except EmptyEnvelope as exc:
+        raise VehicleError(f"genset: empty operating envelope: {exc}",
+                           fix="check genset.speed_ratio, the [engine] and [generator] maps and their scaling") from None
+    if g.min_power_w >= line.max_power_w:
+        raise VehicleError(f"genset.min_power_w ({g.min_power_w:g}) is not below the genset's maximum electric "
+                           f"power ({line.max_power_w:.0f} W)", fix="lower genset.min_power_w")
+    return GensetParams(engine=engine, generator=generator, speed_ratio=g.speed_ratio, line=line,
+                        min_power_w=g.min_power_w, min_on_time_s=g.min_on_time_s, min_off_time_s=g.min_off_time_s,
+                        start_fuel_g=g.start_fuel_g)

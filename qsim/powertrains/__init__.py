@@ -1,0 +1,1 @@
+"""Powertrains as plug-ins: each module declares and sequences one powertrain."""

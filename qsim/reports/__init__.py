@@ -1,0 +1,1 @@
+"""Presentation: plots, the HTML report, terminal rendering, headline figures."""

@@ -1,0 +1,1 @@
+"""One module per physical stage, each pure functions over whole-cycle arrays."""

@@ -1,0 +1,87 @@
+"""Gear stages (final drive, gearbox): ratio, efficiency or torque-loss map, spin loss.
+
+Output side (towards the wheels) torque ``T_o`` and speed ``ω_o``; input speed ``ω_i = i·ω_o``.
+
+* constant efficiency η: ``T_i = T_o/(i·η)`` when power flows to the wheels (``T_o ≥ 0``),
+  ``T_i = T_o·η/i`` when it flows back (regeneration, engine braking);
+* torque-loss map (``model = "map"``): ``T_i = T_o/i + T_loss(ω_i, T_o/i)``; the loss torque opposes
+  rotation in both directions;
+* a constant spin loss ``P_spin`` while turning (bearings, churning): ``T_i += P_spin/ω_i`` for
+  ``ω_i > 0``.
+
+Loss power ``P_loss = T_i·ω_i - T_o·ω_o`` is ≥ 0 by construction.
+Reference: Guzzella & Sciarretta, *Vehicle Propulsion Systems*, §3.2 (gear-box models).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qsim.core.maps import Map2D
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GearStageParams:
+    efficiency: float | F64 = 1.0
+    spin_loss_w: float | F64 = 0.0
+    loss_map: Map2D | None = None  # loss torque at the input over input speed × ideal input torque
+
+
+@dataclass(frozen=True)
+class GearFlow:
+    input_torque_nm: F64
+    input_speed_radps: F64
+    loss_w: F64
+
+
+def _direct(p: GearStageParams, ratio) -> bool:
+    """A stage that passes torque and speed through unchanged: ratio 1, efficiency 1, no loss map."""
+    return (p.loss_map is None and np.ndim(ratio) == 0 and ratio == 1.0 and np.ndim(p.efficiency) == 0
+            and p.efficiency == 1.0)
+
+
+def _spinless(p: GearStageParams) -> bool:
+    """A stage without spin loss (one scalar zero)."""
+    return np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
+
+
+def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed_out_radps: F64) -> GearFlow:
+    """Input torque, speed and loss of a gear stage for the given output."""
+    spinless = _spinless(p)
+    if spinless and _direct(p, ratio):
+        # a direct drive (a BEV without a gearbox): input = output, no loss — what the general
+        # formulas below give too, bit for bit, without their eight array passes
+        return GearFlow(input_torque_nm=torque_out_nm, input_speed_radps=speed_out_radps,
+                        loss_w=np.zeros(np.broadcast_shapes(np.shape(torque_out_nm), np.shape(speed_out_radps))))
+    w_in = speed_out_radps * ratio
+    ideal = torque_out_nm / ratio
+    if p.loss_map is not None:
+        t_in = ideal + np.abs(p.loss_map(w_in, ideal))
+    else:
+        t_in = np.where(torque_out_nm >= 0.0, ideal / p.efficiency, ideal * p.efficiency)
+    if spinless:
+        return GearFlow(input_torque_nm=t_in, input_speed_radps=w_in, loss_w=t_in * w_in - torque_out_nm * speed_out_radps)
+    turning = w_in > 0.0
+    with np.errstate(over="ignore"):  # (a subnormal speed: an infinite spin torque, its power stays P_spin)
+        spin = np.where(turning, p.spin_loss_w / np.where(turning, w_in, 1.0), 0.0)
+    loss = t_in * w_in - torque_out_nm * speed_out_radps + np.where(turning, p.spin_loss_w, 0.0)
+    return GearFlow(input_torque_nm=t_in + spin, input_speed_radps=w_in, loss_w=loss)
+
+
+def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limit_nm: F64) -> F64:
+    """Output torque that corresponds to a (negative, regenerating) input torque limit.
+
+    Used only to size the regenerative share of braking; spin loss is neglected here (it only makes
+    the machine see slightly less braking torque than its limit).
+    """
+    if _direct(p, ratio):
+        return input_torque_limit_nm  # (what the formula below gives, without its passes)
+    if p.loss_map is not None:
+        return input_torque_limit_nm * ratio
+    reflected = input_torque_limit_nm * ratio  # (once, for both branches: the same numbers)
+    return np.where(input_torque_limit_nm < 0.0, reflected / p.efficiency, reflected * p.efficiency)

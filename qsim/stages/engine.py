@@ -1,0 +1,137 @@
+"""Combustion engine: fuel rate from a speed × torque map, envelope, idle and fuel cut-off.
+
+``ṁ_f = map(ω, T)`` in g/s (bilinear; below the map's lowest torque the fuel rate is continued
+linearly in torque — the Willans-line behaviour of real engines — and floored at zero). Fuel power
+``P_f = ṁ_f·LHV``; the engine's loss is the fuel energy not turned into shaft work,
+``P_loss = P_f - T·ω`` (in overrun with fuel cut-off ``T < 0``, so the loss is the drag work the
+engine absorbs).
+
+Operating modes per interval:
+
+* fuelled: ``T > 0`` at ``ω ≥ ω_idle``;
+* overrun: ``T ≤ 0`` with the clutch closed above idle. With ``fuel_cut`` on, no fuel where the
+  engine is at its closed-throttle drag torque ``T_drag`` (the chain gives any further braking to the
+  friction brakes). An unfuelled engine cannot absorb less than its own drag, so a demand between
+  ``T_drag`` and zero is met the cheaper of two ways: a lightly fired engine, whose fuel follows the
+  Willans line continued below the map (floored at zero), or an interval shared between cut-off (at
+  ``T_drag``) and firing at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``. The fuel rate is then
+  continuous in ``T``: no jump at the cut-off, which would make 1 kg more mass (a slightly harder
+  engine braking) look like a saving of whole grams. Without fuel cut-off the map at ``T`` is used
+  throughout;
+* idle: clutch open, ``ω = ω_idle``, ``T`` = accessory torque, fuel from the map (or a given idle rate);
+* off: at standstill when ``stop_at_standstill`` is set (start–stop): no fuel, no torque.
+
+Scaling to another size follows ADVISOR: ``ṁ_s(ω, T) = s·ṁ(ω, T/s)``, envelope × s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qsim.core.maps import Curve, Map2D
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class EngineParams:
+    fuel_map: Map2D  # fuel rate g/s (unscaled)
+    max_torque: Curve
+    closed_throttle_torque: Curve  # ≤ 0
+    idle_speed_radps: float
+    max_speed_radps: float
+    lhv_jpkg: float
+    density_kgpl: float
+    co2_gpg: float  # g CO2 per g fuel
+    torque_scale: float | F64 = 1.0
+    idle_fuel_rate_gps: float | None = None
+    launch_speed_radps: float | None = None
+    fuel_cut: bool = True
+    stop_at_standstill: bool = False
+
+    def __post_init__(self) -> None:
+        # the envelope curves usually share the fuel map's speed axis (ADVISOR's do): then the engine
+        # speeds are located on it once per evaluation, not three times (:func:`engine`)
+        shared = self.max_torque.shares_axis(self.fuel_map) and self.closed_throttle_torque.shares_axis(self.fuel_map)
+        object.__setattr__(self, "_shared_speed_axis", shared)
+
+
+@dataclass(frozen=True)
+class EngineFlow:
+    torque_nm: F64
+    speed_radps: F64
+    fuel_rate_gps: F64
+    fuel_power_w: F64
+    loss_w: F64
+    max_torque_nm: F64
+    over_torque: NDArray[np.bool_]
+    over_speed: NDArray[np.bool_]
+    on: NDArray[np.bool_]
+
+
+def drag_torque(p: EngineParams, speed_radps: F64, cells=None) -> F64:
+    """Closed-throttle (motoring) drag torque, ≤ 0 (``cells``: the speeds located, :func:`engine`)."""
+    curve = p.closed_throttle_torque
+    return (curve(speed_radps) if cells is None else curve.at(cells)) * p.torque_scale
+
+
+def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
+              cells=None) -> F64:
+    """Fuel rate in g/s at the operating points (no mode logic); ``scale``: the torque scale of
+    those points where they are a subset of the engine's variants (default ``p.torque_scale``);
+    ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
+    s = p.torque_scale if scale is None else scale
+    m = p.fuel_map
+    if np.ndim(s) == 0 and s == 1.0:  # (the unscaled engine: skip two passes that change nothing)
+        return np.maximum(m(speed_radps, torque_nm) if cells is None else m.at_x(cells, torque_nm), 0.0)
+    t = torque_nm / s
+    return np.maximum(s * (m(speed_radps, t) if cells is None else m.at_x(cells, t)), 0.0)
+
+
+def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray[np.bool_], rate: F64,
+                       cells=None) -> F64:
+    """Fuel with cut-off: none at the drag torque; between it and zero the cheaper of light firing
+    (the map continued below its lowest torque) and sharing the interval between cut-off and firing
+    at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``, so the fuel rate is continuous in ``T``."""
+    drag = drag_torque(p, speed, cells)
+    overrun = (torque <= 0.0) & ~idling
+    cut = overrun & (torque <= drag * (1.0 - 1e-9) + 1e-9)  # at the drag torque, to round-off of the chain's sums
+    band = overrun & ~cut
+    rate = np.where(cut, 0.0, rate)
+    if band.any():  # (a few passes over every point: cheaper than gathering the band's points)
+        m, s = p.fuel_map, p.torque_scale
+        at_zero = m.at_x_along(m.locate_x(speed) if cells is None else cells, 0.0)  # ṁ(ω, 0): fuel_rate's terms
+        firing = np.maximum(at_zero if np.ndim(s) == 0 and s == 1.0 else s * at_zero, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):  # (−T_drag > 0 in the band, maybe 0 elsewhere)
+            shared = firing * (torque - drag) / -drag
+        rate = np.where(band, np.minimum(rate, shared), rate)
+    return rate
+
+
+def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np.bool_],
+           standstill: NDArray[np.bool_]) -> EngineFlow:
+    """Fuel and loss for the demanded engine torque and speed in each mode (module docstring)."""
+    if p.stop_at_standstill:
+        off = standstill & np.ones(np.shape(torque_nm), dtype=bool)
+        torque = np.where(off, 0.0, torque_nm)
+        speed = np.where(off, 0.0, speed_radps)
+    else:  # (skip the masking work when start-stop is off: the common case)
+        off = np.zeros(np.shape(torque_nm), dtype=bool)
+        torque, speed = torque_nm, speed_radps
+    cells = p.fuel_map.locate_x(speed) if p._shared_speed_axis else None
+    rate = fuel_rate(p, speed, torque, cells=cells)
+    if p.idle_fuel_rate_gps is not None:
+        rate = np.where(idling, p.idle_fuel_rate_gps, rate)
+    if p.fuel_cut:
+        rate = _overrun_fuel_rate(p, speed, torque, idling, rate, cells)
+    if p.stop_at_standstill:
+        rate = np.where(off, 0.0, rate)
+    fuel_power = rate * 1e-3 * p.lhv_jpkg
+    t_max = (p.max_torque(speed) if cells is None else p.max_torque.at(cells)) * p.torque_scale
+    return EngineFlow(torque_nm=torque, speed_radps=speed, fuel_rate_gps=rate, fuel_power_w=fuel_power,
+                      loss_w=fuel_power - torque * speed, max_torque_nm=t_max,
+                      over_torque=torque > t_max * (1 + 1e-9), over_speed=speed > p.max_speed_radps * (1 + 1e-9),
+                      on=~off)

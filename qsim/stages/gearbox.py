@@ -1,0 +1,75 @@
+"""Gear choice: the cycle's gear column, a speed-based shift schedule, or the lowest-cost gear.
+
+``min_fuel`` (the default) evaluates every gear in one array pass and keeps, per interval, the
+feasible gear with the lowest cost (fuel rate for an engine, electric power for a machine); where no
+gear is feasible the one with the fewest violations — then the lowest cost — is kept, and the
+interval is flagged. ``schedule`` picks gear ``1 + #{upshift speeds ≤ v̄}``. ``cycle`` uses the
+cycle's ``gear`` column (0 = neutral: the clutch is open). The last two (and a one-gear box) fix the
+gear before the run (:func:`prescribed`): the chain then evaluates that gear only.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qsim.core.cycle import Intervals
+from qsim.core.errors import CycleError, OptionError
+
+if TYPE_CHECKING:
+    from qsim.stages.clutch import ClutchFlow
+
+F64 = NDArray[np.float64]
+
+
+def neutral(veh, iv: Intervals) -> NDArray[np.bool_]:
+    """Intervals in neutral (only a cycle's gear column can ask for it)."""
+    if veh.shift == "cycle" or (iv.gear is not None and veh.gear_ratios.size > 1):
+        if iv.gear is None:
+            raise OptionError("gearbox.shift = 'cycle' needs a gear column in the cycle",
+                              fix="add a gear column to the cycle or choose another shift strategy")
+        return iv.gear == 0
+    return np.zeros(iv.speed_mps.shape, dtype=bool)
+
+
+def prescribed(veh, iv: Intervals) -> NDArray[np.intp] | None:
+    """Index of the gear used per interval where it is known before the chain runs: the only gear,
+    the cycle's gear column (neutral: first gear's ratio, clutch open) or the shift schedule; ``None``
+    for ``min_fuel``, whose gear is chosen from the evaluated gears (:func:`choose`)."""
+    n = veh.gear_ratios.size
+    if n == 1:
+        return np.zeros(np.shape(iv.speed_mps), dtype=np.intp)
+    if iv.gear is not None:
+        g = iv.gear
+        if np.any(g > n):
+            k = int(np.flatnonzero(g > n)[0])
+            raise CycleError(f"gear {int(g[k])} at t = {iv.time_s[k]:g} s, but the gearbox has {n} gears",
+                             fix=f"use gears 0…{n} in the cycle's gear column")
+        return (np.maximum(g, 1) - 1).astype(np.intp)
+    if veh.shift == "schedule":
+        return np.searchsorted(veh.upshift_speeds_mps, iv.speed_mps, side="right").astype(np.intp)
+    return None
+
+
+def choose(cost: F64, infeasible: NDArray[np.bool_], shape: tuple[int, ...]) -> NDArray[np.intp]:
+    """Index of the gear (candidate, axis 0 of ``shape``) kept per interval where it is not
+    :func:`prescribed`: the feasible gear of lowest ``cost`` (where none is feasible, the lowest cost
+    of all)."""
+    c = np.broadcast_to(cost, shape)
+    bad = np.broadcast_to(infeasible, shape)
+    span = float(np.max(np.abs(c))) + 1.0
+    return np.argmin(np.where(bad, c + 10.0 * span, c), axis=0)
+
+
+def stall(cl: ClutchFlow, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """Only first gear may launch with a slipping clutch; below idle in a higher gear the engine stalls."""
+    slipping = np.broadcast_to(cl.slipping, shape)
+    higher = np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)) > 0
+    return slipping & higher
+
+
+def stalled(cl: ClutchFlow, gear_index: NDArray[np.intp]) -> NDArray[np.bool_]:
+    """:func:`stall` of the gears kept: ``cl`` already reduced to them, ``gear_index`` their indices."""
+    return cl.slipping & (gear_index > 0)

@@ -1,0 +1,158 @@
+"""Electric machines (traction motor, generator) with their inverter or controller.
+
+Sign convention: shaft torque ``T > 0`` motoring, ``T < 0`` generating; electric power
+``P_el = T·ω + P_loss(ω, T)`` (positive = drawn from the bus). Three loss models:
+
+* ``map``: a loss-power map over speed × torque converted from the efficiency map (see
+  :func:`qsim.core.maps.efficiency_to_loss`), scalable to another size by the torque axis:
+  ``P_loss,s(ω, T) = s·P_loss(ω, T/s)`` with ``s = T_peak,new / T_peak,map`` (ADVISOR / QSS scaling,
+  efficiency kept at corresponding points).
+* ``loss_model``: ``P_loss = k_c·T² + k_i·ω + k_w·ω³ + C`` (copper, iron, windage, constant),
+  Guzzella & Sciarretta §3.3; ``C`` applies only while the machine is active (T ≠ 0 or ω ≠ 0).
+* ``dc``: DC-machine equivalent circuit for small brushless hub motors: ``T = K·(I - I₀)``,
+  back-EMF ``K·ω``, armature resistance ``R``: ``P_el = (K·ω + R·I)·I`` with ``I = T/K + I₀·sgn(ω)``;
+  losses ``R·I² + K·I₀·ω`` (friction and no-load loss); the controller adds ``(1/η_c - 1)`` of the
+  electric power when motoring and takes ``(1 - η_c)`` when generating.
+
+Envelopes: maximum motoring torque ``T_max(ω)``, generating limit ``T_min(ω) ≤ 0``, and optional
+power limits ``P_max`` (both quadrants). For the ``dc`` model the envelope follows from the current
+limit and the supply voltage: ``I ≤ I_max`` and ``K·ω + R·I ≤ V_supply``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qsim.core.feasibility import exceeds
+from qsim.core.maps import Curve, Map2D
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    model: str  # "map" | "loss_model" | "dc"
+    max_torque: Curve | None = None  # motoring envelope (unscaled, for "map" and "loss_model")
+    min_torque: Curve | None = None  # generating envelope (≤ 0)
+    loss_map: Map2D | None = None  # loss power, W (unscaled)
+    torque_scale: float | F64 = 1.0
+    max_power_w: float | F64 = np.inf
+    max_regen_power_w: float | F64 = np.inf
+    max_speed_radps: float = np.inf
+    # loss model
+    k_copper_w_per_nm2: float = 0.0
+    k_iron_w_per_radps: float = 0.0
+    k_windage_w_per_radps3: float = 0.0
+    constant_loss_w: float = 0.0
+    # dc model
+    k_nm_per_a: float = 0.0
+    resistance_ohm: float = 0.0
+    no_load_current_a: float = 0.0
+    max_current_a: float = np.inf
+    supply_voltage_v: float = np.inf
+    controller_efficiency: float = 1.0
+
+    def __post_init__(self) -> None:
+        # a map machine whose envelope curves share the loss map's speed axis (the bundled ones do):
+        # speeds located once serve all three lookups (:func:`locate`)
+        shared = (self.model == "map" and self.loss_map is not None and self.max_torque is not None
+                  and self.min_torque is not None and self.max_torque.shares_axis(self.loss_map)
+                  and self.min_torque.shares_axis(self.loss_map))
+        object.__setattr__(self, "_shared_speed_axis", shared)
+
+
+@dataclass(frozen=True)
+class MotorFlow:
+    torque_nm: F64
+    speed_radps: F64
+    mech_power_w: F64
+    elec_power_w: F64
+    loss_w: F64
+    max_torque_nm: F64
+    min_torque_nm: F64
+    over_torque: NDArray[np.bool_]
+    over_power: NDArray[np.bool_]
+    over_speed: NDArray[np.bool_]
+
+
+def locate(p: MotorParams, speed_radps: F64):
+    """The speeds (≥ 0, as the chain's are) located on the loss map's speed axis, for
+    :func:`torque_limits` and :func:`motor` at those speeds, when the envelope curves share the map's
+    axis; otherwise ``None`` (each lookup then locates its own)."""
+    return p.loss_map.locate_x(speed_radps) if p._shared_speed_axis else None
+
+
+def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F64]:
+    """Motoring and generating torque limits at the given speeds (power limits included);
+    ``cells``: those speeds located (:func:`locate`)."""
+    w = np.abs(speed_radps)
+    if p.model == "dc":
+        k, r = p.k_nm_per_a, p.resistance_ohm
+        i_volt = (p.supply_voltage_v - k * w) / r
+        i_max = np.minimum(p.max_current_a, np.maximum(i_volt, 0.0))
+        t_max = k * (i_max - p.no_load_current_a)
+        t_min = -k * p.max_current_a * np.ones_like(w)
+    elif cells is not None:
+        t_max = p.max_torque.at(cells) * p.torque_scale
+        t_min = p.min_torque.at(cells) * p.torque_scale
+    else:
+        t_max = p.max_torque(w) * p.torque_scale
+        t_min = p.min_torque(w) * p.torque_scale
+    unlimited = np.ndim(p.max_power_w) == 0 and np.ndim(p.max_regen_power_w) == 0 and \
+        p.max_power_w == np.inf and p.max_regen_power_w == np.inf
+    if unlimited:  # no power limits beyond the envelope curves: P/ω = ∞ changes nothing
+        return t_max, t_min
+    safe_w = np.where(w > 0.0, w, 1.0)
+    t_max = np.where(w > 0.0, np.minimum(t_max, p.max_power_w / safe_w), t_max)
+    t_min = np.where(w > 0.0, np.maximum(t_min, -p.max_regen_power_w / safe_w), t_min)
+    return t_max, t_min
+
+
+def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> F64:
+    """Loss power of the machine (and its inverter) at the operating points (``cells``: the speeds
+    located, :func:`locate`)."""
+    if p.model == "map":
+        s = p.torque_scale
+        # a machine at rest with no torque is inactive: the map's (0, 0) point is interpolated from
+        # its neighbours (see efficiency_to_loss) and would otherwise dissipate power while parked
+        active = (torque_nm != 0.0) | (speed_radps != 0.0)
+        t = torque_nm / s
+        loss = p.loss_map(speed_radps, t) if cells is None else p.loss_map.at_x(cells, t)
+        return np.where(active, s * loss, 0.0)
+    if p.model == "loss_model":
+        w = speed_radps
+        active = (torque_nm != 0.0) | (w != 0.0)
+        return (p.k_copper_w_per_nm2 * torque_nm * torque_nm + p.k_iron_w_per_radps * np.abs(w)
+                + p.k_windage_w_per_radps3 * np.abs(w) ** 3 + np.where(active, p.constant_loss_w, 0.0))
+    if p.model == "dc":
+        w = speed_radps
+        current = torque_nm / p.k_nm_per_a + p.no_load_current_a * np.sign(w)
+        machine = p.resistance_ohm * current * current + p.k_nm_per_a * p.no_load_current_a * np.abs(w)
+        p_machine = torque_nm * w + machine
+        eta = p.controller_efficiency
+        controller = np.where(p_machine > 0.0, p_machine * (1.0 / eta - 1.0), -p_machine * (1.0 - eta))
+        return machine + controller
+    raise ValueError(p.model)
+
+
+def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
+          limits: tuple[F64, F64] | None = None, cells=None) -> MotorFlow:
+    """Electric power, loss and envelope checks at the demanded shaft torque and speed.
+
+    ``limits`` are the torque limits at ``speed_radps`` if the caller has them already; ``cells``
+    those speeds located on the loss map (:func:`locate`).
+    """
+    t_max, t_min = torque_limits(p, speed_radps, cells) if limits is None else limits
+    loss = loss_power(p, speed_radps, torque_nm, cells)
+    mech = torque_nm * speed_radps
+    tol = 1e-9
+    return MotorFlow(
+        torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=mech, elec_power_w=mech + loss,
+        loss_w=loss, max_torque_nm=t_max, min_torque_nm=t_min,
+        over_torque=(torque_nm > t_max * (1 + tol) + tol) | (torque_nm < t_min * (1 + tol) - tol),
+        over_power=exceeds(mech, p.max_power_w * (1 + tol)) | exceeds(-mech, p.max_regen_power_w * (1 + tol)),
+        over_speed=exceeds(speed_radps, p.max_speed_radps * (1 + tol), magnitude=True),
+    )

@@ -1,0 +1,47 @@
+"""Wheel: tractive force to torque and speed, and the adhesion limit.
+
+``T_w = F·r``, ``ω_w = v/r``. Adhesion (optional): the driven wheels can transmit at most
+``μ·m_driven·g`` (static axle load; load transfer is neglected, which is conservative for rear-driven
+and optimistic for front-driven cars under acceleration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from qsim.stages.roadload import GRAVITY_MPS2
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class WheelParams:
+    radius_m: float | F64
+    adhesion_coefficient: float | None = None
+    driven_mass_kg: float | F64 = 0.0  # static mass on the driven axle(s)
+
+
+@dataclass(frozen=True)
+class WheelFlow:
+    force_n: F64
+    torque_nm: F64
+    speed_radps: F64
+    power_w: F64
+    adhesion_limit_n: F64 | float
+    over_adhesion: NDArray[np.bool_]
+
+
+def wheel(p: WheelParams, force_n: F64, speed_mps: F64) -> WheelFlow:
+    torque = force_n * p.radius_m
+    speed = speed_mps / p.radius_m
+    if p.adhesion_coefficient is None:
+        limit: F64 | float = np.inf
+        over = np.zeros(np.shape(force_n), dtype=bool)
+    else:
+        limit = p.adhesion_coefficient * p.driven_mass_kg * GRAVITY_MPS2
+        over = force_n > limit
+    return WheelFlow(force_n=force_n, torque_nm=torque, speed_radps=speed, power_w=torque * speed,
+                     adhesion_limit_n=limit, over_adhesion=over)

@@ -1,0 +1,1 @@
+"""Supervisory strategies of hybrids: rules, ECMS, dynamic programming, CS correction."""

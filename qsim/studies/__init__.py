@@ -1,0 +1,1 @@
+"""Studies built on runs: baselines, comparisons, phases, range, labels, estimates, performance, forward mode."""

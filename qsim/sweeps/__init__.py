@@ -1,0 +1,1 @@
+"""Design sweeps: variants stacked in one array pass, resumable Parquet datasets, executors."""
