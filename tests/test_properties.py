@@ -176,7 +176,7 @@ def test_zero_speed_uses_only_accessory_and_idle_energy(bundled, vehicle, dt):
         if veh.auxiliaries is not None:  # the idle torque then depends on the auxiliary models
             pytest.skip("auxiliary loads")
         if veh.power_net is not None:  # the electric loads reach the engine through the alternator map
-            t_acc = (a.mechanical_power_w + r.flows.extra["power_net"].alternator_shaft_w) / e.idle_speed_radps
+            t_acc = (a.mechanical_power_w + r.flows.power_net.alternator_shaft_w) / e.idle_speed_radps
             rate = e.fuel_map(np.full(t_acc.shape, e.idle_speed_radps), t_acc / e.torque_scale) * e.torque_scale
             assert s["fuel_g"] == pytest.approx(float(np.sum(np.maximum(rate, 0.0) * np.diff(r.cycle.time_s))),
                                                 rel=1e-12)

@@ -276,7 +276,7 @@ def powernet(vehicle, cycle, fmt):
       qsim powernet midsize_conventional_powernet udds
       qsim powernet my_car.toml wltc_class3b --format json
     """
-    from qsim.powertrains.power_net import fuel_effect
+    from qsim.studies.power_net import fuel_effect
 
     out = fuel_effect(vehicle, cycle)
     if fmt == "json":

@@ -26,7 +26,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from qsim.core.chain import Flows, evaluate
+from qsim.core.chain import evaluate
+from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle, Intervals, discretise, with_speed
 
 PASSES = 3

@@ -9,9 +9,10 @@ import numpy as np
 
 from qsim._version import __version__
 from qsim.core.audit import GROUPS, SINKS, Audit, integrate, sum_lines
-from qsim.core.chain import Flows
+from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle
-from qsim.io.vehicle import Vehicle
+from qsim.powertrains import registry
+from qsim.core.vehicle import Vehicle
 
 
 def _f(x) -> float:
@@ -110,8 +111,9 @@ class Result:
         }
         if self.follow is not None:
             out.update(self.follow)
-        if veh.powertrain == "series_hev":  # strategy, engine starts, CS-corrected fuel (qsim.powertrains.series_hev)
-            out.update(fl.extra.get("summary", {}))
+        pt = registry.of(veh)
+        if pt.summary is not None:  # e.g. a hybrid's strategy, engine starts, CS-corrected fuel
+            out.update(pt.summary(fl))
         return out
 
     # ---------------------------------------------------------------- time series
@@ -136,7 +138,8 @@ class Result:
             b = fl.battery
             cols.update(battery_current_a=b.current_a, battery_voltage_v=b.terminal_voltage_v,
                         battery_ocv_v=b.ocv_v, battery_power_w=b.terminal_power_w, soc=b.soc)
-        cols.update(fl.extra.get("timeseries", {}))  # series_hev: genset power, generator point, bus demand
+        if fl.hybrid is not None:  # genset power, generator operating point, bus demand
+            cols.update(fl.hybrid.timeseries)
         for k, v in fl.power_w.items():
             cols[f"{'loss' if k in SINKS else 'source'}_{k}_w"] = v
         if self.cycle is not self.prescribed:  # follow mode: the trace the vehicle was asked to drive

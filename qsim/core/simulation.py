@@ -9,7 +9,9 @@ from qsim.core.chain import evaluate
 from qsim.core.cycle import Cycle, discretise, load_cycle
 from qsim.core.errors import CycleError, OptionError
 from qsim.core.result import Result
-from qsim.io.vehicle import Vehicle, load_vehicle
+from qsim.core.vehicle import Vehicle
+from qsim.io.vehicle import load_vehicle
+from qsim.powertrains import registry
 
 TRACE_MISS_MODES = ("flag", "follow")
 
@@ -25,11 +27,13 @@ def simulate(vehicle: Vehicle | str | Path, cycle: Cycle | str | Path, *, soc_in
     vehicle, cycle and initial SOC (see :mod:`qsim.powertrains.series_hev`).
     """
     veh = load_vehicle(vehicle)
+    pt = registry.of(veh)
     if strategy is not None:
-        from qsim.powertrains.series_hev import with_strategy
-
-        veh = with_strategy(veh, strategy)
-    if vs_optimum and veh.powertrain != "series_hev":
+        if pt.with_strategy is None:
+            raise OptionError(f"--strategy applies to a series hybrid; {veh.name} is a '{veh.powertrain}'",
+                              fix="leave --strategy out")
+        veh = pt.with_strategy(veh, strategy)
+    if vs_optimum and pt.vs_optimum is None:
         raise OptionError(f"--vs-optimum applies to a series hybrid; {veh.name} is a '{veh.powertrain}'",
                           fix="leave --vs-optimum out")
     cyc = load_cycle(cycle)
@@ -53,10 +57,8 @@ def simulate(vehicle: Vehicle | str | Path, cycle: Cycle | str | Path, *, soc_in
         evaluated, flows, follow_info = follow(veh, cyc, flows, soc_init)
     elif trace_miss == "follow":
         follow_info = {"distance_lost_m": 0.0, "time_lost_s": 0.0}
-    if vs_optimum:
-        from qsim.powertrains.series_hev import vs_optimum as with_optimum
-
-        flows = with_optimum(veh, iv if evaluated is cyc else discretise(evaluated), flows)
+    if vs_optimum and pt.vs_optimum is not None:
+        flows = pt.vs_optimum(veh, iv if evaluated is cyc else discretise(evaluated), flows)
     return Result(vehicle=veh, cycle=evaluated, prescribed=cyc, flows=flows, audit=audit(flows.power_w, iv.dt_s),
                   options={"soc_init": soc_init, "trace_miss": trace_miss, "strategy": strategy,
                            "vs_optimum": vs_optimum}, follow=follow_info)

@@ -85,8 +85,9 @@ def metadata(result) -> dict[str, str]:
         "summary_json": json.dumps(s),
         "units_json": json.dumps({k: unit_of(k) for k in cols}),
     }
-    line = result.flows.extra.get("operating_line")  # series hybrid: the genset's optimal operating line
-    if line is not None:
+    hybrid = result.flows.hybrid
+    if hybrid is not None:  # the genset's optimal operating line
+        line = hybrid.operating_line
         meta["operating_line_json"] = json.dumps({k: [float(x) for x in line[k]] for k in ("speed_radps", "torque_nm")})
     return meta
 

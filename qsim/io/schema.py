@@ -10,6 +10,8 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
+from qsim.powertrains import registry
+
 SCHEMA_VERSION = 1
 
 
@@ -460,7 +462,7 @@ class VehicleSpec(Strict):
     schema_version: int
     name: str
     description: str = ""
-    powertrain: Literal["bev", "conventional", "series_hev"]
+    powertrain: Literal[registry.NAMES]  # type: ignore[valid-type]  # (the registry's names, one source)
     chassis: Chassis
     road_load: Annotated[Union[RoadLoadPhysical, RoadLoadCoastdown], Field(discriminator="model")]
     wheel: Wheel
@@ -480,27 +482,12 @@ class VehicleSpec(Strict):
 
     @model_validator(mode="after")
     def _components(self):
-        need = {"bev": ("motor", "battery"), "conventional": ("engine", "gearbox"),
-                "series_hev": ("motor", "battery", "engine", "generator")}[self.powertrain]
-        for comp in need:
-            if getattr(self, comp) is None:
-                raise ValueError(f"powertrain '{self.powertrain}' needs a [{comp}] section")
-        if self.powertrain == "bev" and self.engine is not None:
-            raise ValueError("a 'bev' has no [engine]; remove it or change the powertrain")
-        if self.powertrain == "conventional" and (self.motor is not None or self.battery is not None):
-            raise ValueError("a 'conventional' powertrain has no traction [motor] or [battery]")
-        if self.power_net is not None and self.powertrain != "conventional":
-            raise ValueError("[power_net] models a conventional car's alternator and LV battery; remove it or "
-                             "set powertrain = 'conventional'")
+        registry.check_sections(self.powertrain, {s for s in registry.SECTIONS if getattr(self, s) is not None})
         if self.chassis.mass_kg is None:
             rl = self.road_load
             if not (rl.model == "coastdown" and rl.test_mass_kg is not None):
                 raise ValueError("chassis.mass_kg is required (or road_load.test_mass_kg with model = 'coastdown')")
-        if self.powertrain != "series_hev":
-            for comp in ("generator", "genset", "control"):
-                if getattr(self, comp) is not None:
-                    raise ValueError(f"[{comp}] belongs to a series hybrid; remove it or set powertrain = 'series_hev'")
-        else:
+        if "control" in registry.get(self.powertrain).allows and self.battery is not None:
             _check_control_window(self.control or Control(), self.battery)
         return self
 

@@ -26,7 +26,9 @@ from qsim.stages.driveline import GearStageParams
 from qsim.core.errors import MapError, QsimError, VehicleError, did_you_mean, read_text_file
 from qsim.core.maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
 from qsim.stages.motor import MotorParams
+from qsim.core.vehicle import Vehicle
 from qsim.io.resources import locate, resolve
+from qsim.powertrains import registry
 from qsim.stages.roadload import RoadLoadParams
 from qsim.stages.wheel import WheelParams
 
@@ -37,44 +39,6 @@ FUELS = {  # LHV J/kg, density kg/L, g CO2 per g fuel (carbon mass fraction × 4
     "gasoline": (42.6e6, 0.749, 3.17),  # ADVISOR fc_fuel_lhv 42600 J/g, 749 g/L; EU reference fuel 86.5 % C
     "diesel": (43.0e6, 0.835, 3.16),  # 86.2 % C (EN 590 typical)
 }
-
-
-@dataclass(frozen=True)
-class Vehicle:
-    """A validated vehicle with its stage parameters built (immutable)."""
-
-    name: str
-    powertrain: str
-    spec: schema.VehicleSpec
-    raw: dict[str, Any]
-    source: str
-    sha256: str
-    road: RoadLoadParams  # rotating_mass_kg per gear, shape (G,)
-    wheel: WheelParams
-    brakes: BrakeParams
-    final_drive_ratio: float
-    final_drive: GearStageParams
-    gear_ratios: np.ndarray  # (G,), ones for a vehicle without gearbox
-    gearbox: GearStageParams  # efficiency per gear, shape (G,)
-    shift: str
-    upshift_speeds_mps: np.ndarray | None
-    accessories: AccessoryParams
-    motor: MotorParams | None = None
-    engine: EngineParams | None = None
-    battery: RintParams | None = None
-    battery_model: Any = None  # RCParams / KibamParams for the rc and kibam models (None: rint)
-    soc_init: float = 0.0
-    regen_max_torque_nm: float = np.inf
-    derived: dict[str, float] = field(default_factory=dict)
-    auxiliaries: Any = None  # qsim.stages.auxiliaries.AuxParams, or None without [auxiliaries]
-    generator: MotorParams | None = None  # series_hev: the genset's generator
-    genset: Any = None  # series_hev: qsim.stages.genset.GensetParams (with its operating line)
-    control: Any = None  # series_hev: qsim.io.schema.Control (the supervisory strategy and its parameters)
-    power_net: Any = None  # conventional: qsim.powertrains.power_net.PowerNetParams, or None without [power_net]
-
-    @property
-    def test_mass_kg(self) -> float:
-        return float(self.road.mass_kg)
 
 
 # --------------------------------------------------------------------------------------------
@@ -411,7 +375,8 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
     generator = genset = None
     if spec.generator is not None:
         generator = _motor(spec.generator, base, battery, key="generator")
-    if spec.powertrain == "series_hev":
+    pt = registry.get(spec.powertrain)
+    if "genset" in pt.allows:
         genset = _genset(spec.genset or schema.Genset(), engine, generator)
 
     if ch.mass_kg is not None:
@@ -448,7 +413,7 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
     # equivalent rotating mass: wheels, final drive, then gearbox + machine at the gearbox input
     # (a series hybrid's engine is not coupled to the wheels)
     j_machine = (spec.motor.inertia_kgm2 if spec.motor is not None else 0.0) + (
-        spec.engine.inertia_kgm2 if spec.engine is not None and spec.powertrain != "series_hev" else 0.0)
+        spec.engine.inertia_kgm2 if spec.engine is not None and pt.engine_drives_wheels else 0.0)
     r = wh.radius_m
     i_fd = fd.ratio
     fixed = (wh.inertia_kgm2 + fd.inertia_kgm2 * i_fd**2) / r**2
@@ -513,7 +478,7 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
                    battery_model=battery_model, soc_init=soc_init,
                    regen_max_torque_nm=br.regen_max_torque_nm or np.inf, derived=derived,
                    auxiliaries=aux_from_spec(spec.auxiliaries), generator=generator, genset=genset,
-                   control=(spec.control or schema.Control()) if spec.powertrain == "series_hev" else None,
+                   control=(spec.control or schema.Control()) if "control" in pt.allows else None,
                    power_net=_power_net(spec.power_net, base))
 
 

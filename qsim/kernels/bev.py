@@ -41,9 +41,10 @@ from qsim.stages.driveline import _direct, _spinless
 from qsim.kernels.gear import _locate
 from qsim.kernels.rint import soc_path
 from qsim.stages.roadload import GRAVITY_MPS2
+from qsim.powertrains import registry
 
 #: The per-interval quantities the pass integrates, in the order of its totals: the audit lines of a
-#: battery-electric run (:func:`qsim.core.chain._bev`), then what the summary integrates besides them.
+#: battery-electric run (:func:`qsim.powertrains.bev.evaluate`), then what the summary integrates besides them.
 LINES = ("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "motor", "accessories",
          "battery_internal", "battery_coulombic", "battery_stored", "unserved",
          "chemical", "terminal", "regen", "traction", "stored_magnitude")
@@ -291,7 +292,7 @@ def arguments(veh, iv, m: int):
     """The vehicle's part of :func:`totals_pass`'s arguments for ``m`` stacked variants over ``iv``,
     or ``None`` where the pass does not apply (see the module text)."""
     mo, b, road, fd, gb = veh.motor, veh.battery, veh.road, veh.final_drive, veh.gearbox
-    if (veh.powertrain != "bev" or veh.battery_model is not None or veh.auxiliaries is not None
+    if (not registry.of(veh).compiled_totals or veh.battery_model is not None or veh.auxiliaries is not None
             or np.size(veh.gear_ratios) != 1 or fd.loss_map is not None or gb.loss_map is not None
             or mo.model != "map" or not mo._shared_speed_axis or mo.loss_map.policy == "raise"
             or np.ndim(iv.speed_mps) != 1):

@@ -4,7 +4,7 @@ Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-1
 array fixed point of :func:`qsim.battery.rint.rint` (numpy only) and the compiled loop of
 :mod:`qsim.kernels.rint` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. A
 conventional car's ``min_fuel`` gear choice likewise has two: the array pass over every gear
-(:func:`qsim.core.chain._conventional`) and the compiled choice of :mod:`qsim.kernels.gear`, which picks the
+(:func:`qsim.powertrains.conventional.driveline`) and the compiled choice of :mod:`qsim.kernels.gear`, which picks the
 same gears (the run is then the same to the bit): a UDDS run in about two thirds of the time
 (``benchmarks/bench_core.py``: 0.93–1.00 against 1.43–1.54 ms). The compiled ones
 have a start-up cost, though: importing numba and loading the machine code takes about 1.4 s per

@@ -1,13 +1,13 @@
 """Compiled gear choice of ``min_fuel`` for a conventional car (optional: needs ``numba``, ``qsim[fast]``).
 
 ``gearbox.shift = "min_fuel"`` keeps, per interval, the feasible gear of least fuel. The array chain
-(:func:`qsim.core.chain._conventional`) finds it by evaluating every stage for every gear on a leading
+(:func:`qsim.powertrains.conventional.driveline`) finds it by evaluating every stage for every gear on a leading
 candidate axis, choosing (:func:`qsim.stages.gearbox.choose`) and then gathering the chosen gear's row of
 every flow (:func:`qsim.core.select.take`): five gears cost about twice one gear. This module only
 *chooses*: one compiled pass over intervals × gears computes what the choice needs — the engine's
 fuel rate, its torque and speed limits, a stalling clutch, the adhesion limit — and returns the gear
 index per interval. The chain then evaluates that gear alone with its array stages, as it does for a
-gear column or a shift schedule (:func:`qsim.core.chain.in_gear`), so every reported number still comes
+gear column or a shift schedule (:func:`qsim.powertrains.common.in_gear`), so every reported number still comes
 from the array stages; this pass decides nothing else.
 
 The pass repeats the array stages' operations in their order (road load, wheel, engine-braking limit,

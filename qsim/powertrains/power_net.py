@@ -43,7 +43,7 @@ chosen from them (:func:`set_points`, sequential in SOC) and the second pass car
 clipped to the output limit at the speed of the gear the second pass chooses). The LV battery then
 takes ``P_term = P_L − P_el`` of the second pass, so the balance closes exactly.
 
-**Fuel effect** (:func:`fuel_effect`): the fuel with each mode, and with the electric loads off; a
+**Fuel effect** (:func:`qsim.studies.power_net.fuel_effect`): the fuel with each mode, and with the electric loads off; a
 mode's net LV battery energy is valued at the cycle's mean fuel cost of alternator electricity (the
 regulated run's extra fuel over the no-load run, per J of alternator output) to compare modes at
 equal LV state of charge.
@@ -61,6 +61,7 @@ from numpy.typing import NDArray
 from qsim.stages import accessories as acc_stage
 from qsim.stages import auxiliaries as aux_stage
 from qsim.core.errors import MapError, QsimError, VehicleError
+from qsim.core.solve import solve_increasing
 from qsim.core.maps import Curve, Map2D, check_increasing, grid_from_long, read_table
 from qsim.io.resources import resolve
 
@@ -188,7 +189,6 @@ def alternator(alt: AlternatorParams, engine_speed_radps: F64, set_point_w: F64)
 
 def electric_for_shaft(alt: AlternatorParams, engine_speed_radps: F64, shaft_w: F64) -> F64:
     """The electric output whose shaft power ``P_el + P_loss`` is ``shaft_w`` (within the limit)."""
-    from qsim.studies.forward import solve_increasing
 
     cap = max_electric_power(alt, engine_speed_radps)
     w = np.asarray(engine_speed_radps, dtype=float)
@@ -272,7 +272,7 @@ def electric_loads(veh, iv, braking, engine_on) -> tuple[F64, Any]:
 
 
 def evaluate_conventional(veh, iv, conventional: Callable) -> Any:
-    """``chain._conventional`` with the power net (module docstring): two passes, then the LV battery.
+    """``qsim.powertrains.conventional.driveline`` with the power net (module docstring): two passes, then the LV battery.
 
     ``conventional(vehicle, intervals, lv_shaft_w)`` is the chain's conventional path, whose
     ``lv_shaft_w(engine_speed_radps)`` is the alternator's extra shaft power for candidate speeds."""
@@ -335,56 +335,5 @@ def evaluate_conventional(veh, iv, conventional: Callable) -> Any:
     accessories = acc_stage.AccessoryFlow(load_w=a.load_w + el_acc, alternator_loss_w=alt_loss,
                                           shaft_power_w=a.shaft_power_w + flow.alternator_shaft_w,
                                           bus_power_w=a.bus_power_w)
-    extra = dict(fl.extra)
-    extra["power_net"] = flow
-    if aux is not None:
-        extra["auxiliaries"] = aux
-    return replace(fl, power_w=power, accessories=accessories, extra=extra)
-
-
-# --------------------------------------------------------------------------------------------
-# Fuel effect
-
-
-def summary(result) -> dict[str, float] | None:
-    """Power-net totals of a run (None without a power net)."""
-    pnf = result.flows.extra.get("power_net")
-    if pnf is None:
-        return None
-    dt = result.flows.intervals.dt_s
-    b = pnf.battery
-    j = lambda x: float(np.sum(x * dt))  # noqa: E731
-    return {"mode": pnf.mode, "loads_j": j(pnf.loads_w), "alternator_electric_j": j(pnf.alternator_electric_w),
-            "alternator_loss_j": j(pnf.alternator_loss_w), "alternator_shaft_j": j(pnf.alternator_shaft_w),
-            "alternator_efficiency": (j(pnf.alternator_electric_w) / j(pnf.alternator_shaft_w)
-                                      if j(pnf.alternator_shaft_w) > 0 else None),
-            "lv_battery_released_j": j(b.chemical_power_w), "lv_battery_internal_j": j(b.internal_loss_w),
-            "lv_soc_start": float(np.ravel(np.asarray(b.soc_start))[0]),
-            "lv_soc_end": float(np.ravel(b.soc[..., -1])[0]), "fuel_j": float(result.audit.energy_j["fuel"])}
-
-
-def fuel_effect(vehicle, cycle) -> dict[str, Any]:
-    """Fuel with each set-point mode and with the electric loads off (module docstring)."""
-    from qsim.core.simulation import simulate
-    from qsim.io.vehicle import load_vehicle
-
-    veh = load_vehicle(vehicle)
-    if veh.power_net is None:
-        raise VehicleError(f"{veh.name} has no [power_net] section", file=veh.source,
-                           fix="add [power_net] to a conventional vehicle (see docs/real_world.md)")
-    runs = {m: simulate(replace(veh, power_net=replace(veh.power_net, mode=m)), cycle) for m in MODES}
-    off = replace(veh, power_net=None, auxiliaries=None,
-                  accessories=replace(veh.accessories, electrical_power_w=0.0))
-    fuel_off = float(simulate(off, cycle).audit.energy_j["fuel"])
-    rows = {m: summary(r) for m, r in runs.items()}
-    reg = rows["regulated"]
-    cost = ((reg["fuel_j"] - fuel_off) / reg["alternator_electric_j"]) if reg["alternator_electric_j"] > 0 else 0.0
-    for r in rows.values():
-        r["fuel_soc_corrected_j"] = r["fuel_j"] + cost * r["lv_battery_released_j"]
-        r["electric_fuel_j"] = r["fuel_j"] - fuel_off
-    for r in rows.values():
-        r["fuel_difference_vs_regulated_j"] = r["fuel_j"] - reg["fuel_j"]
-        r["corrected_difference_vs_regulated_j"] = r["fuel_soc_corrected_j"] - reg["fuel_soc_corrected_j"]
-    s = runs["regulated"].summary()
-    return {"vehicle": veh.name, "cycle": s["cycle"], "distance_m": s["distance_m"], "fuel_without_loads_j": fuel_off,
-            "fuel_per_alternator_j": cost, "modes": rows, "default_mode": veh.power_net.mode}
+    return replace(fl, power_w=power, accessories=accessories, power_net=flow,
+                   auxiliaries=aux if aux is not None else fl.auxiliaries)

@@ -8,7 +8,7 @@ Sequencing only (the physics is in the stages):
    engine, so the **bus demand** ``P_bus = P_motor,el + P_acc`` is computed once for the whole cycle;
 2. the supervisory strategy (:mod:`qsim.strategies.registry`) chooses the genset output ``P_gen`` and engine
    state per interval from ``P_bus``;
-3. the genset (:func:`qsim.stages.genset.genset_flow`) and the battery (:func:`qsim.core.chain.battery_flow`, the
+3. the genset (:func:`qsim.stages.genset.genset_flow`) and the battery (:func:`qsim.powertrains.common.battery_flow`, the
    vehicle's battery model) are evaluated on the whole schedule. The bus balances in every interval:
    ``P_motor,el + P_acc = P_gen + P_bat`` (+ ``unserved`` where the pack cannot deliver).
 
@@ -17,7 +17,7 @@ Audit lines: those of the electric chain, plus ``generator`` (generator + its in
 balance closes to round-off (tests/test_series.py).
 
 Every hybrid result carries the strategy's name and figures, the engine starts and the
-charge-sustaining-corrected fuel (:mod:`qsim.strategies.cs_correction`) in ``Flows.extra["summary"]``;
+charge-sustaining-corrected fuel (:mod:`qsim.strategies.cs_correction`) in ``Flows.hybrid.summary``;
 :func:`vs_optimum` adds the gap to the dynamic-programming optimum on the same vehicle, cycle and
 initial SOC. Design variants (leading parameter axes) are taken by the rule strategies when they run
 compiled (:func:`stacks`); otherwise a series hybrid is evaluated one vehicle at a time.
@@ -33,25 +33,26 @@ from numpy.typing import NDArray
 
 from qsim.stages import auxiliaries as aux_stage
 from qsim.core.audit import integrate
-from qsim.core.chain import Flows, battery_flow, electric_drive
+from qsim.core.flows import Flows, HybridFlows
+from qsim.powertrains.common import ElectricSide, battery_flow, electric_drive
+from qsim.powertrains.registry import Powertrain
 from qsim.strategies.cs_correction import J1711_WAIVER, cs_factor, corrected_fuel_j
 from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.feasibility import limits_bev
 from qsim.stages.genset import genset_flow
 from qsim.kernels import choice as kernels
+from qsim.kernels.choice import AUTO_MIN_INTERVALS_SERIES
+from qsim.strategies.registry import NAMES as STRATEGY_NAMES
 from qsim.strategies.registry import RULE_BASED, Problem, check_name
 from qsim.strategies.registry import run as run_strategy
-from qsim.io.vehicle import Vehicle
+from qsim.core.vehicle import Vehicle
 
 F64 = NDArray[np.float64]
 
 
 def with_strategy(veh: Vehicle, name: str) -> Vehicle:
     """The vehicle with its ``[control] strategy`` replaced (``--strategy``)."""
-    if veh.powertrain != "series_hev" or veh.control is None:
-        raise OptionError(f"--strategy applies to a series hybrid; {veh.name} is a '{veh.powertrain}'",
-                          fix="leave --strategy out")
     check_name(name)
     return replace(veh, control=veh.control.model_copy(update={"strategy": name}))
 
@@ -66,7 +67,7 @@ def stacks(veh: Vehicle) -> bool:
             and kernels.rule_solver() is not None)
 
 
-def bus_demand(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
+def bus_demand(veh: Vehicle, iv: Intervals) -> ElectricSide:
     """The wheel side of the series chain (as for a battery-electric car) and its bus demand."""
     if np.ndim(iv.speed_mps) != 1 and not stacks(veh):
         raise OptionError("the series-hybrid chain evaluates one trace at a time: design variants (leading "
@@ -74,8 +75,7 @@ def bus_demand(veh: Vehicle, iv: Intervals) -> dict[str, Any]:
                           "--trace-miss follow is not supported for it",
                           fix="loop over the variants; use --trace-miss flag")
     side = electric_drive(veh, iv)
-    side["bus_power_w"] = np.asarray(side["bus_power_w"], dtype=float)
-    return side
+    return replace(side, bus_power_w=np.asarray(side.bus_power_w, dtype=float))
 
 
 def problem(veh: Vehicle, iv: Intervals, bus_w: F64, soc_init: float) -> Problem:
@@ -97,7 +97,7 @@ def _soc(x) -> float | F64:
     return float(a) if a.size == 1 else a.reshape(-1)
 
 
-def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) -> Flows:
+def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -> Flows:
     """Run the series-hybrid chain with the vehicle's ``[control] strategy`` (module docstring).
 
     Design variants stacked on a leading axis (see :func:`stacks`) give flows of shape (N, T);
@@ -105,19 +105,19 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     of a single run are not computed)."""
     soc0 = _soc(veh.soc_init if soc_init is None else soc_init)
     side = bus_demand(veh, iv)
-    bus = side["bus_power_w"]
+    bus = side.bus_power_w
     prob = problem(veh, iv, bus, soc0)
     name = veh.control.strategy
     dec = run_strategy(prob, name)
     gs = genset_flow(veh.genset, dec.genset_power_w, dec.engine_on, iv.dt_s)
     # a compiled rule strategy has solved the pack for exactly this power in its own pass
     bat = battery_flow(veh, bus - gs.electric_power_w, iv.dt_s, dec.soc_init, path=dec.info.get("battery_path"))
-    wh, mf, acc, aux, rl = side["wheel"], side["motor"], side["accessories"], side["auxiliaries"], side["road"]
+    wh, mf, acc, aux, rl = side.wheel, side.motor, side.accessories, side.auxiliaries, side.road
     limits = limits_bev(wh, mf, bat)
     power = {
         "aero": rl.aero_power_w, "rolling": rl.rolling_power_w, "grade": rl.grade_power_w,
-        "kinetic": rl.inertia_power_w, "friction_brakes": side["brakes"].friction_loss_w,
-        "final_drive": side["final_drive"].loss_w, "gearbox": side["gearbox"].loss_w, "motor": mf.loss_w,
+        "kinetic": rl.inertia_power_w, "friction_brakes": side.brakes.friction_loss_w,
+        "final_drive": side.final_drive.loss_w, "gearbox": side.gearbox.loss_w, "motor": mf.loss_w,
         "generator": gs.generator_loss_w, "engine": gs.engine_loss_w, "accessories": acc.load_w,
         "battery_internal": bat.internal_loss_w, "battery_coulombic": bat.coulombic_loss_w,
         "fuel": gs.fuel_power_w, "battery_stored": bat.stored_power_w, "unserved": bat.unserved_w,
@@ -127,21 +127,14 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     power.update(aux_stage.audit_lines(aux))
     if np.size(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
         power["geared_inertia"] = rl.geared_inertia_power_w  # (qsim.stages.roadload; the kinetic line excludes them)
-    extra: dict[str, Any] = {
-        "decision": dec, "genset": gs, "genset_line": veh.genset.line,
-        # the engine's operating line for plots and the Parquet metadata (qsim.reports.plots, qsim.io.output)
-        "operating_line": {"speed_radps": veh.genset.line.engine_speed_radps,
-                           "torque_nm": veh.genset.line.engine_torque_nm},
-        "timeseries": {"genset_power_w": gs.electric_power_w, "generator_torque_nm": gs.generator.torque_nm,
-                       "generator_speed_radps": gs.generator.speed_radps, "bus_power_w": bus},
-    }
-    if aux is not None:
-        extra["auxiliaries"] = aux
-    if np.ndim(bus) == 1:
-        extra["summary"] = hybrid_summary(veh, iv, prob, name, dec, gs, bat)
-    return Flows(intervals=iv, road=rl, wheel=wh, brakes=side["brakes"], final_drive=side["final_drive"],
-                 gearbox=side["gearbox"], gear=side["gear"], accessories=acc, limits=limits, power_w=power,
-                 motor=mf, battery=bat, engine=gs.engine, extra=extra, generator=gs.generator)
+    hybrid = HybridFlows(
+        decision=dec, genset=gs, line=veh.genset.line,
+        timeseries={"genset_power_w": gs.electric_power_w, "generator_torque_nm": gs.generator.torque_nm,
+                    "generator_speed_radps": gs.generator.speed_radps, "bus_power_w": bus},
+        summary=hybrid_summary(veh, iv, prob, name, dec, gs, bat) if np.ndim(bus) == 1 else None)
+    return Flows(intervals=iv, road=rl, wheel=wh, brakes=side.brakes, final_drive=side.final_drive,
+                 gearbox=side.gearbox, gear=side.gear, accessories=acc, limits=limits, power_w=power,
+                 motor=mf, battery=bat, engine=gs.engine, generator=gs.generator, auxiliaries=aux, hybrid=hybrid)
 
 
 def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec, gs, bat) -> dict[str, Any]:
@@ -192,13 +185,27 @@ def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec, g
 def vs_optimum(veh: Vehicle, iv: Intervals, flows: Flows) -> Flows:
     """``flows`` with the gap to the DP optimum (same vehicle, cycle and initial SOC) in its summary:
     ``dp_gap_pct = 100·(fuel_cs - fuel_cs,DP)/fuel_cs,DP`` on the charge-sustaining-corrected fuels."""
-    s = dict(flows.extra["summary"])
+    s = dict(flows.hybrid.summary)
     if s["strategy"] == "dp":
         ref = s
     else:
-        dp_flows = evaluate_series(with_strategy(veh, "dp"), iv, float(flows.battery.soc_start))
-        ref = dp_flows.extra["summary"]
+        ref = evaluate(with_strategy(veh, "dp"), iv, float(flows.battery.soc_start)).hybrid.summary
     s["dp_fuel_cs_corrected_g"] = ref["fuel_cs_corrected_g"]
     s["dp_fuel_cs_corrected_l_per_100km"] = ref["fuel_cs_corrected_l_per_100km"]
     s["dp_gap_pct"] = 100.0 * (s["fuel_cs_corrected_g"] - ref["fuel_cs_corrected_g"]) / ref["fuel_cs_corrected_g"]
-    return replace(flows, extra={**flows.extra, "summary": s})
+    return replace(flows, hybrid=replace(flows.hybrid, summary=s))
+
+
+def _summary(flows: Flows) -> dict[str, Any]:
+    return dict(flows.hybrid.summary or {}) if flows.hybrid is not None else {}
+
+
+POWERTRAIN = Powertrain(
+    name="series_hev", evaluate=evaluate, summary=_summary,
+    description="series hybrid: electric traction, an engine-generator set and a battery",
+    requires=("motor", "battery", "engine", "generator"), allows=("gearbox", "genset", "control"),
+    electric_traction=True, fuelled=True, battery_only=False, engine_drives_wheels=False,
+    strategies=STRATEGY_NAMES, stacks=stacks, compiled_totals=False,
+    with_strategy=with_strategy, vs_optimum=vs_optimum,
+    sweep_auto_min_intervals=AUTO_MIN_INTERVALS_SERIES,
+)

@@ -43,3 +43,20 @@ def clutch(gearbox_torque_nm: F64, gearbox_speed_radps: F64, neutral: NDArray[np
     slip = np.where(slipping, torque * (w_launch - gearbox_speed_radps), 0.0)
     return ClutchFlow(engine_speed_radps=w_e, torque_nm=torque, slip_loss_w=slip, open=open_,
                       slipping=slipping, unmet_torque_nm=unmet)
+
+
+def closes(gearbox_speed_radps: F64, neutral: NDArray[np.bool_], idle_speed_radps: float,
+           launch_speed_radps: float | None = None) -> NDArray[np.bool_]:
+    """Where :func:`clutch` is closed whatever the torque: in gear, at or above the idle and launch speeds."""
+    w_launch = idle_speed_radps if launch_speed_radps is None else launch_speed_radps
+    return (gearbox_speed_radps >= max(idle_speed_radps, w_launch)) & ~neutral
+
+
+def open_driveline(open_: NDArray[np.bool_], gearbox_torque_nm: F64, gearbox_speed_radps: F64,
+                   friction_loss_w: F64) -> tuple[F64, F64]:
+    """(friction-brake loss left, unserved power) with the clutch open: the wheels still turn the
+    driveline, whose losses are covered first by braking the friction brakes would otherwise do; a
+    positive demand left over is unserved (W)."""
+    demand = np.where(open_, gearbox_torque_nm * gearbox_speed_radps, 0.0)
+    covered = np.minimum(np.maximum(demand, 0.0), friction_loss_w)
+    return friction_loss_w - covered, np.maximum(demand, 0.0) - covered

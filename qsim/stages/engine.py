@@ -78,6 +78,14 @@ def drag_torque(p: EngineParams, speed_radps: F64, cells=None) -> F64:
     return (curve(speed_radps) if cells is None else curve.at(cells)) * p.torque_scale
 
 
+def braking_torque(p: EngineParams, speed_radps: F64, closed: NDArray[np.bool_], shaft_load_w) -> F64:
+    """Engine braking at the gearbox input (N·m, ≤ 0 where the drag wins): with the clutch closed the
+    engine absorbs its closed-throttle drag less the torque of the shaft loads it still drives
+    (``shaft_load_w(speed_radps)``, W); 0 where the clutch is open."""
+    safe_w = np.where(closed, speed_radps, 1.0)
+    return np.where(closed, drag_torque(p, speed_radps) - shaft_load_w(safe_w) / safe_w, 0.0)
+
+
 def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
               cells=None) -> F64:
     """Fuel rate in g/s at the operating points (no mode logic); ``scale``: the torque scale of

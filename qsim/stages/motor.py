@@ -111,6 +111,16 @@ def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F6
     return t_max, t_min
 
 
+def regen_torque_limit(min_torque_nm: F64, speed_radps: F64, max_regen_torque_nm: float,
+                       charge_power_w: float) -> F64:
+    """The most negative machine torque regeneration may use (N·m): the machine's own limit, the
+    brake settings' ``max_regen_torque_nm`` and what the bus can absorb (``charge_power_w``: the
+    battery's charge power plus the accessories' draw; machine losses neglected, which is conservative)."""
+    turning = speed_radps > 0
+    return np.maximum(np.maximum(min_torque_nm, -max_regen_torque_nm),
+                      np.where(turning, -charge_power_w / np.where(turning, speed_radps, 1.0), 0.0))
+
+
 def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> F64:
     """Loss power of the machine (and its inverter) at the operating points (``cells``: the speeds
     located, :func:`locate`)."""

@@ -17,7 +17,7 @@ module, so that another battery model plugs in here:
 * :func:`soc_path` — the SOC at the end of every interval for a terminal-power trajectory, exactly as
   the chain's battery will compute it (``rint``: :func:`qsim.battery.rint.rint_soc`, the same solve as
   :func:`qsim.battery.rint.rint` without the bookkeeping it does not need; other models: the chain's
-  :func:`qsim.core.chain.battery_flow` itself);
+  :func:`qsim.powertrains.common.battery_flow` itself);
 * :func:`battery_step` — one interval from a given SOC for many candidate powers at once (ECMS, DP):
   the Rint relations at the interval's starting SOC,
   ``I = 2P/(OCV + √(OCV² - 4RP))``, ``ΔSOC = -η·I·Δt/Q`` (``η = η_c`` while charging), and the

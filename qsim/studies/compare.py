@@ -110,7 +110,8 @@ def from_result(result, label: str | None = None, strategy: str | None = None) -
     cols = result.timeseries_arrays()
     s = result.summary()
     extra: dict[str, Any] = {}
-    line = getattr(result.flows, "extra", {}).get("operating_line")
+    hybrid = result.flows.hybrid
+    line = hybrid.operating_line if hybrid is not None else None
     if line is not None:
         extra["operating_line"] = _operating_line(line, "run")
     return ResultData(label=label or f"{s['vehicle']}:{s['cycle']}", columns=cols, summary=s,

@@ -45,6 +45,7 @@ from qsim.stages.driveline import gear_stage
 from qsim.core.errors import OptionError
 from qsim.stages.motor import loss_power
 from qsim.io.vehicle import Vehicle, load_vehicle
+from qsim.powertrains import registry
 
 J_PER_KWH = 3.6e6
 LABEL_WH_PER_KM = 220.0
@@ -150,7 +151,7 @@ def average_operating_point(result) -> dict[str, float]:
     veh, cyc = result.vehicle, result.prescribed
     op = _traction_point(result)
     aux_j = _aux_energy_j(veh, cyc)
-    if veh.powertrain == "bev":
+    if registry.of(veh).battery_only:
         soc = float(np.asarray(result.flows.battery.soc_start))
         eta_d, eta_b = _bev_chain_efficiency(veh, op["v_trac_mps"], op["f_trac_n"], soc)
         e = (op["e_trac_j"] / eta_d + aux_j) / eta_b
@@ -248,7 +249,7 @@ def estimate(vehicle: Vehicle | str, trip: Cycle | str, *, wh_per_km: float = LA
     s = res.summary()
     km = s["distance_m"] / 1000.0
     hours = s["duration_s"] / 3600.0
-    electric = veh.powertrain == "bev"
+    electric = registry.of(veh).battery_only
     sim_j = s["battery_j"] if electric else s["fuel_j"]
     rows = []
 

@@ -61,11 +61,13 @@ from qsim.battery.rint import BatteryFlow
 from qsim.stages.brakes import split as brake_split
 from qsim.stages.driveline import gear_stage, wheel_torque_limit
 from qsim.core.errors import OptionError
+from qsim.core.solve import solve_increasing
 from qsim.stages.motor import loss_power, torque_limits
 from qsim.stages.roadload import road_load
 from qsim.io.route import Route, grid, load_route
 from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.stages.wheel import wheel
+from qsim.powertrains import registry
 
 F64 = NDArray[np.float64]
 KINDS = ("torque", "power", "speed", "duty")
@@ -109,7 +111,7 @@ class _Stages:
 
 
 def _stages(veh: Vehicle) -> _Stages:
-    if veh.powertrain != "bev" or veh.motor is None or veh.battery is None:
+    if not registry.of(veh).battery_only or veh.motor is None or veh.battery is None:
         raise OptionError(f"forward mode needs an electric vehicle (got powertrain {veh.powertrain!r})",
                           fix="give a 'bev' vehicle with a [motor] and a [battery]")
     m_rot = float(np.ravel(veh.road.rotating_mass_kg)[0])
@@ -158,36 +160,6 @@ def elec_power(motor, speed_radps: F64, torque_nm: F64) -> F64:
     return torque_nm * speed_radps + loss_power(motor, speed_radps, torque_nm)
 
 
-def solve_increasing(f, target: F64, lo: F64, hi: F64, iters: int = 50, rtol: float = 1e-12) -> F64:
-    """``x`` in ``[lo, hi]`` with ``f(x) = target`` for ``f`` increasing (vectorised secant steps,
-    safeguarded by the bracket: a step leaving it is replaced by bisection). Where ``target`` lies
-    outside ``[f(lo), f(hi)]`` the nearer end is returned."""
-    lo, hi, target = (np.array(a, dtype=float) for a in np.broadcast_arrays(lo, hi, target))
-    flo, fhi = f(lo) - target, f(hi) - target
-    below, above = flo >= 0, fhi <= 0  # target not bracketed
-    x = np.where(below, lo, hi)
-    scale = np.abs(target) + np.abs(fhi) + np.abs(flo) + 1e-30
-    active = ~(below | above)
-    x0, f0, x1, f1 = lo.copy(), flo, hi.copy(), fhi
-    for _ in range(iters):
-        if not active.any():
-            break
-        den = f1 - f0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xs = x1 - f1 * (x1 - x0) / den
-        inside = np.isfinite(xs) & (xs > lo) & (xs < hi)
-        xn = np.where(active, np.where(inside, xs, 0.5 * (lo + hi)), x)
-        fn = f(xn) - target
-        neg = fn < 0
-        lo = np.where(active & neg, xn, lo)
-        hi = np.where(active & ~neg, xn, hi)
-        x0, f0 = np.where(active, x1, x0), np.where(active, f1, f0)
-        x1, f1 = np.where(active, xn, x1), np.where(active, fn, f1)
-        x = np.where(active, xn, x)
-        active &= (np.abs(fn) > rtol * scale) & ((hi - lo) > rtol * (np.abs(x) + 1e-30))
-    return x
-
-
 def coast_torque(motor, speed_radps: F64, t_min: F64, iters: int = 12) -> F64:
     """Shaft torque of the machine with its controller off (no electric power): ``T·ω + P_loss = 0``.
 
@@ -211,7 +183,7 @@ def coast_torque(motor, speed_radps: F64, t_min: F64, iters: int = 12) -> F64:
 
 
 def _regen_limit(c: _Stages, motor_speed_radps: F64, t_min: F64) -> F64:
-    """Wheel torque the powertrain may recover (the backward chain's rule, :func:`qsim.core.chain._bev`)."""
+    """Wheel torque the powertrain may recover (the backward chain's rule, :func:`qsim.powertrains.bev.evaluate`)."""
     veh = c.veh
     w = motor_speed_radps
     p_charge = veh.battery.max_charge_power_w + veh.accessories.electrical_power_w
@@ -466,7 +438,7 @@ def run(vehicle: Vehicle | str, route: Route | str, strategy: Strategy, *, laps:
     aux = aux_stage.evaluate(veh.auxiliaries, iv, (o["fr"] > 0.0) | (o["t"] < 0.0))
     bus = o["p"] + veh.accessories.electrical_power_w + veh.accessories.mechanical_power_w + aux_stage.bus_power(aux)
     bus = np.where(live, bus, 0.0)
-    from qsim.core.chain import battery_flow  # the vehicle's battery model, as in the backward chain
+    from qsim.powertrains.common import battery_flow  # the vehicle's battery model, as in the backward chain
 
     soc0 = veh.soc_init if soc_init is None else soc_init
     bat = battery_flow(veh, bus, dt_safe, soc0)

@@ -38,6 +38,7 @@ from qsim.stages.charger import charger_params, recharge
 from qsim.core.errors import OptionError
 from qsim.core.simulation import simulate
 from qsim.io.vehicle import Vehicle, load_vehicle
+from qsim.powertrains import registry
 
 M_PER_MI = 1609.344
 L_PER_GAL = 3.785411784
@@ -194,7 +195,7 @@ def label(vehicle: Vehicle | str, charger_efficiency: float | None = None) -> di
     veh = load_vehicle(vehicle)
     warnings: list[str] = []
     charger = None
-    if veh.powertrain == "bev" and veh.battery is not None:
+    if registry.of(veh).battery_only and veh.battery is not None:
         charger = charger_params(veh, charger_efficiency)
         figs, runs = _ev_figures(veh, charger, warnings)
     elif veh.engine is not None:

@@ -43,17 +43,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.stages import auxiliaries as aux_stage
-from qsim.studies.forward import _input_torque, _Stages, _wheel_torque, elec_power, solve_increasing
+from qsim.core.solve import solve_increasing
+from qsim.studies.forward import _input_torque, _Stages, _wheel_torque, elec_power
 from qsim.stages.motor import torque_limits
 from qsim.stages.roadload import road_load
 from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.stages.wheel import wheel
+from qsim.powertrains import registry
 
 F64 = NDArray[np.float64]
 KMH = 1.0 / 3.6
 MPH = 0.44704
 QUARTER_MILE_M = 402.336
-ELECTRIC = ("bev", "series_hev")  # traction by the electric machine
 
 
 @dataclass(frozen=True)
@@ -102,7 +103,7 @@ def _stage_params(veh: Vehicle) -> _Stages:
     one = SimpleNamespace(speed_mps=np.array([10.0]), dt_s=np.array([1.0]), time_s=np.array([1.0]), extra={})
     aux = aux_stage.evaluate(veh.auxiliaries, one, np.zeros(1, dtype=bool))
     el = veh.accessories.electrical_power_w + np.ravel(aux_stage.bus_power(aux))[0]
-    if veh.powertrain in ELECTRIC:
+    if registry.of(veh).electric_traction:
         const = el + veh.accessories.mechanical_power_w
     else:  # engine shaft power for the loads (electric ones through the alternator)
         const = veh.accessories.mechanical_power_w + el / veh.accessories.alternator_efficiency
@@ -117,7 +118,7 @@ def envelope(vehicle: Vehicle | str, speed_mps: F64, grade_rad: float | F64 = 0.
     c, m_rot = _gears(veh, 2)  # gears (G, 1, 1) ahead of variants (N or 1) and speeds (K)
     w_w = v / c.radius_m
     w_in = w_w * veh.final_drive_ratio * c.gear_ratio  # (G, …, K)
-    if veh.powertrain in ELECTRIC:
+    if registry.of(veh).electric_traction:
         m = veh.motor
         t_max, _ = torque_limits(m, w_in)
         t_max = np.where(w_in <= m.max_speed_radps * (1 + 1e-12), np.maximum(t_max, 0.0), 0.0)
@@ -149,7 +150,7 @@ def envelope(vehicle: Vehicle | str, speed_mps: F64, grade_rad: float | F64 = 0.
 
 def _speed_cap(veh: Vehicle) -> float:
     """A speed no gear can exceed (machine or engine maximum speed in the tallest gear)."""
-    w = veh.motor.max_speed_radps if veh.powertrain in ELECTRIC else veh.engine.max_speed_radps
+    w = veh.motor.max_speed_radps if registry.of(veh).electric_traction else veh.engine.max_speed_radps
     if not np.isfinite(w):
         w = 2000.0
     return float(w * np.max(veh.wheel.radius_m) / (veh.final_drive_ratio * veh.gear_ratios.min()))

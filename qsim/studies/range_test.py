@@ -56,6 +56,7 @@ from qsim.core.errors import OptionError, VehicleError
 from qsim.studies.phases import has_phases, interval_phases, phase_order
 from qsim.core.simulation import simulate
 from qsim.io.vehicle import Vehicle, load_vehicle
+from qsim.powertrains import registry
 
 F64 = NDArray[np.float64]
 
@@ -220,7 +221,7 @@ def run_range(vehicle: Vehicle | str, cycle: str | Cycle = "udds", *, stop_on_mi
     if veh.battery is None:
         raise VehicleError(f"vehicle '{veh.name}' has no battery: a range test needs a battery-electric vehicle",
                            file=veh.source, fix="give a vehicle with a [battery], e.g. compact_bev")
-    if veh.powertrain != "bev":
+    if not registry.of(veh).battery_only:
         raise VehicleError(f"vehicle '{veh.name}' is a {veh.powertrain}: a range test covers battery-electric "
                            "vehicles (an engine keeps this battery charged)", file=veh.source,
                            fix="give a 'bev' vehicle, e.g. compact_bev")

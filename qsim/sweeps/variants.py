@@ -43,7 +43,8 @@ from numpy.typing import NDArray
 
 from qsim.kernels import choice as kernels
 from qsim.core.audit import GROUPS, SINKS, SOURCES, Audit, audit, balance, integrate
-from qsim.core.chain import Flows, evaluate
+from qsim.core.chain import evaluate
+from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle, Intervals, discretise
 from qsim.core.errors import QsimError
 from qsim.io.vehicle import Vehicle, copy_tree, load_vehicle, set_dotted, validate_spec
@@ -281,7 +282,7 @@ HYBRID = ("cs_factor", "fuel_cs_corrected_j", "fuel_cs_corrected_l_per_100km")
 def _hybrid_columns(flows: Flows, batch: Vehicle, fuel_j: np.ndarray, km: float, n: int) -> dict[str, np.ndarray]:
     if batch.powertrain != "series_hev":
         return {c: np.full(n, np.nan) for c in HYBRID}
-    single = flows.extra.get("summary")
+    single = flows.hybrid.summary if flows.hybrid is not None else None
     if single is not None:  # one variant: exactly the single run's figures
         return {c: _col(single[c], n) for c in HYBRID}
     from qsim.strategies.cs_correction import cs_factors
@@ -400,7 +401,7 @@ def compiled_summaries(tot: dict[str, np.ndarray], batch: Vehicle, cycle: Cycle,
     meet the trace (:func:`qsim.kernels.bev.totals`)."""
     from qsim.kernels.bev import LINES
 
-    energy = {k: tot[f"{k}_j"] for k in LINES[:13]}  # the audit lines of qsim.core.chain._bev, in its order
+    energy = {k: tot[f"{k}_j"] for k in LINES[:13]}  # the audit lines of qsim.powertrains.bev.evaluate, in its order
     au = balance(energy, tot["stored_magnitude_j"])
     part = {"fuel_g": None, "hybrid": {c: np.full(n, np.nan) for c in HYBRID},
             "battery_j": tot["chemical_j"], "battery_terminal_j": tot["terminal_j"],

@@ -351,7 +351,7 @@ def test_a_gear_column_of_the_chosen_gears_reproduces_the_min_fuel_run(name, cyc
     assert g.min() >= 1 and np.unique(g).size > 1  # (several gears used: the test can tell them apart)
     from dataclasses import replace
 
-    from qsim.core import chain
+    from qsim.powertrains import conventional as chain
 
     def no_candidates(*_):
         raise AssertionError("the candidate pass ran although the gears were known")

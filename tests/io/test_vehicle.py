@@ -135,7 +135,7 @@ def test_validation_errors_name_the_key_and_the_fix(tmp_path, changes, what, fix
     ({"gearbox.efficiency": [0.97, 0.96]}, "efficiency has 2 values for 1 gears"),
     ({"gearbox.shift": "schedule"}, "shift = 'schedule' needs upshift_speeds_mps"),
     ({"motor": {"model": "loss_model", "k_copper_w_per_nm2": 0.01, "max_torque_nm": 100.0,
-                "max_power_w": 1e4, "max_speed_radps": 500.0}}, "has no traction [motor]"),
+                "max_power_w": 1e4, "max_speed_radps": 500.0}}, "'conventional' has no [motor]; remove it or set powertrain = 'bev' or 'series_hev'"),
 ])
 def test_conventional_validation(tmp_path, changes, what):
     conventional_file(tmp_path)

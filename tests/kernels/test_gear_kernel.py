@@ -25,7 +25,7 @@ from qsim.io.resources import bundled_names
 
 pytest.importorskip("numba")
 
-from qsim.core import chain  # noqa: E402
+from qsim.powertrains import conventional as chain  # noqa: E402
 
 from qsim.kernels import gear as gear_kernel
 

@@ -74,7 +74,7 @@ def test_single_interval_engine_carries_the_alternator():
     without = qsim.simulate(off, cyc)
     e1, e0 = with_pn.flows.engine, without.flows.engine
     assert e1.speed_radps[0] == e0.speed_radps[0]
-    f = with_pn.flows.extra["power_net"]
+    f = with_pn.flows.power_net
     assert f.alternator_electric_w[0] == pytest.approx(400.0)
     p, loss = pn.alternator(v0.power_net.alternator, e1.speed_radps, np.array([400.0]))
     assert (e1.torque_nm[0] - e0.torque_nm[0]) * e1.speed_radps[0] == pytest.approx(p[0] + loss[0], rel=1e-9)
@@ -95,7 +95,7 @@ def test_energy_balance_closes(mode, over):
     assert balance_ok(res)
     lines = res.losses()
     assert {"alternator", "lv_battery_internal", "lv_battery_charge", "lv_loads"} <= set(lines)
-    f = res.flows.extra["power_net"]
+    f = res.flows.power_net
     b = f.battery
     dt = res.flows.intervals.dt_s
     # bus: alternator + battery terminals = loads, every interval
@@ -109,7 +109,7 @@ def test_energy_balance_closes(mode, over):
 def test_regulated_alternator_follows_the_load():
     """No start-stop, SOC at its set-point: the battery is idle and the alternator gives the load."""
     res = qsim.simulate(veh(**{"power_net.mode": "regulated"}), "udds")
-    f = res.flows.extra["power_net"]
+    f = res.flows.power_net
     np.testing.assert_allclose(f.alternator_electric_w, f.loads_w, rtol=1e-12)
     assert np.all(f.battery.chemical_power_w == 0.0)
     assert f.battery.soc[-1] == pytest.approx(0.8)
@@ -119,7 +119,7 @@ def test_regulated_with_start_stop_recharges_the_battery():
     """At standstill the battery feeds the loads; afterwards the regulator recharges it, so over
     the cycle alternator output = loads + the battery's net charge + its I²R loss."""
     res = qsim.simulate(veh(**{"power_net.mode": "regulated", "engine.stop_at_standstill": True}), "udds")
-    f = res.flows.extra["power_net"]
+    f = res.flows.power_net
     dt = res.flows.intervals.dt_s
     e = lambda x: float(np.sum(x * dt))  # noqa: E731
     b = f.battery
@@ -136,8 +136,8 @@ def test_braking_charge_uses_less_fuel_at_no_lower_lv_soc():
     over = {"power_net.battery.soc_min": 0.8}
     reg = qsim.simulate(veh(**{"power_net.mode": "regulated", **over}), "udds")
     brk = qsim.simulate(veh(**{"power_net.mode": "braking_charge", **over}), "udds")
-    soc_reg = reg.flows.extra["power_net"].battery.soc[-1]
-    soc_brk = brk.flows.extra["power_net"].battery.soc[-1]
+    soc_reg = reg.flows.power_net.battery.soc[-1]
+    soc_brk = brk.flows.power_net.battery.soc[-1]
     assert soc_brk >= soc_reg - 1e-12
     assert brk.summary()["fuel_j"] < 0.995 * reg.summary()["fuel_j"]
     assert brk.losses()["friction_brakes"] < reg.losses()["friction_brakes"]
@@ -145,14 +145,16 @@ def test_braking_charge_uses_less_fuel_at_no_lower_lv_soc():
 
 def test_braking_charge_above_the_load_costs_no_fuel():
     res = qsim.simulate(veh(**{"power_net.mode": "braking_charge"}), "udds")
-    f = res.flows.extra["power_net"]
+    f = res.flows.power_net
     charging = f.alternator_electric_w > f.loads_w + 1e-6
     assert charging.sum() > 20
     assert np.all(res.flows.engine.fuel_rate_gps[charging] == 0.0)  # in fuel cut-off
 
 
 def test_fuel_effect_report():
-    d = pn.fuel_effect(NAME, "udds")
+    from qsim.studies.power_net import fuel_effect
+
+    d = fuel_effect(NAME, "udds")
     reg, brk = d["modes"]["regulated"], d["modes"]["braking_charge"]
     assert reg["fuel_difference_vs_regulated_j"] == 0.0
     assert brk["fuel_difference_vs_regulated_j"] < 0.0
@@ -195,7 +197,7 @@ def test_power_net_only_on_conventional(tmp_path):
     text = (qsim.io.resources.data_dir("vehicles") / "compact_bev.toml").read_text() + "\n[power_net]\n"
     p = tmp_path / "bev.toml"
     p.write_text(text)
-    with pytest.raises(QsimError, match=r"\[power_net\] models a conventional car"):
+    with pytest.raises(QsimError, match=r"has no \[power_net\]; remove it or set powertrain = 'conventional'"):
         qsim.load_vehicle(str(p))
 
 

@@ -40,7 +40,7 @@ def variant(tmp_path, text: str = "", **replace: tuple[str, str]) -> Path:
 def test_bus_balances_and_audit_closes(veh, cycle, strategy):
     r = qsim.simulate(veh, cycle, strategy=strategy)
     fl = r.flows
-    gs = fl.extra["genset"]
+    gs = fl.hybrid.genset
     bat = fl.battery
     # every interval: motor electric + accessories = generator + battery terminal (+ unserved)
     lhs = fl.motor.elec_power_w + fl.accessories.bus_power_w
@@ -71,7 +71,7 @@ def test_wheel_side_matches_the_bev_chain(veh):
     iv = discretise(qsim.load_cycle("udds"))
     r = qsim.simulate(bev, "udds")
     side = bus_demand(veh, iv)
-    np.testing.assert_allclose(side["motor"].elec_power_w, r.flows.motor.elec_power_w, rtol=1e-12)
+    np.testing.assert_allclose(side.motor.elec_power_w, r.flows.motor.elec_power_w, rtol=1e-12)
     # the engine's inertia is not on the wheels in a series hybrid
     assert veh.derived["rotating_mass_kg"] == pytest.approx(bev.derived["rotating_mass_kg"])
 
@@ -204,9 +204,9 @@ def test_operating_line_for_plots_and_metadata(veh):
     """The genset line travels with the result (plots draw it, the Parquet metadata stores it)."""
     fl = qsim.simulate(veh, "udds").flows
     L = veh.genset.line
-    np.testing.assert_array_equal(fl.extra["operating_line"]["speed_radps"], L.engine_speed_radps)
-    np.testing.assert_array_equal(fl.extra["operating_line"]["torque_nm"], L.engine_torque_nm)
-    assert fl.extra["genset_line"].best_power_w == L.best_power_w
+    np.testing.assert_array_equal(fl.hybrid.operating_line["speed_radps"], L.engine_speed_radps)
+    np.testing.assert_array_equal(fl.hybrid.operating_line["torque_nm"], L.engine_torque_nm)
+    assert fl.hybrid.line.best_power_w == L.best_power_w
 
 
 def test_timeseries_written(tmp_path, veh):

@@ -42,7 +42,7 @@ def constrained(veh):
 def decide(veh, cycle, strategy, soc0, solver):
     iv = discretise(qsim.load_cycle(cycle))
     v = with_strategy(veh, strategy)
-    prob = problem(v, iv, bus_demand(v, iv)["bus_power_w"], soc0)
+    prob = problem(v, iv, bus_demand(v, iv).bus_power_w, soc0)
     with kernels.using(solver):
         return run(prob, strategy)
 
@@ -155,8 +155,8 @@ def test_the_battery_stage_reuses_the_strategys_pack_solution_exactly(veh):
     v = with_strategy(veh, "thermostat")
     with kernels.using("numba"):
         fl = qsim.core.chain.evaluate(v, iv, 0.55)
-        assert fl.extra["decision"].info["battery_path"] is not None
-        power = fl.extra["timeseries"]["bus_power_w"] - fl.extra["genset"].electric_power_w
+        assert fl.hybrid.decision.info["battery_path"] is not None
+        power = fl.hybrid.timeseries["bus_power_w"] - fl.hybrid.genset.electric_power_w
         ref = rint(v.battery, power, iv.dt_s, 0.55)
     for name in ("soc", "current_a", "ocv_v", "resistance_ohm", "terminal_power_w", "unserved_w"):
         np.testing.assert_array_equal(getattr(fl.battery, name), getattr(ref, name), err_msg=name)

@@ -113,12 +113,11 @@ def test_engine_map_draws_an_operating_line_when_the_result_has_one(tmp_path, sa
     assert "optimal operating line" in labels
     plain = plots.figure(read_result(saved["midsize_conventional"]), "engine_map")
     assert "optimal operating line" not in [ln.get_label() for ln in plain.axes[0].get_lines()]
-    # the in-memory hook: Flows.extra["operating_line"]
-    result = qsim.simulate("midsize_conventional", "udds")
-    flows = dataclasses.replace(result.flows, extra={"operating_line": {"speed_radps": [150.0, 300.0],
-                                                                         "torque_nm": [90.0, 120.0]}})
-    hooked = from_result(dataclasses.replace(result, flows=flows))
-    assert "operating_line" in hooked.extra
+    # in memory: a hybrid's flows carry the genset's operating line (Flows.hybrid.operating_line)
+    result = qsim.simulate("series_hev", "udds")
+    hooked = from_result(result)
+    np.testing.assert_array_equal(hooked.extra["operating_line"]["torque_nm"],
+                                  result.vehicle.genset.line.engine_torque_nm)
     render_strict(hooked, "engine_map")
 
 

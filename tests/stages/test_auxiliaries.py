@@ -174,7 +174,7 @@ def test_ambient_column_per_sample():
     assert np.allclose(iv.extra["ambient_temp_c"], 0.5 * (amb[1:] + amb[:-1]))
     veh = qsim.load_vehicle("compact_bev", {"auxiliaries.hvac.heating": "resistive"})
     res = qsim.simulate(veh, cyc)
-    hv = res.flows.extra["auxiliaries"].hvac_w
+    hv = res.flows.auxiliaries.hvac_w
     expected = aux.hvac(veh.auxiliaries.hvac, iv.extra["ambient_temp_c"]).power_w
     assert np.allclose(hv, expected)
     k21 = int(np.argmin(np.abs(iv.extra["ambient_temp_c"] - 21.0)))  # interval at the set-point (21 °C)
@@ -195,5 +195,5 @@ def test_vehicle_without_auxiliaries_unchanged():
     veh = qsim.load_vehicle("compact_bev")
     assert veh.auxiliaries is None
     res = qsim.simulate(veh, "udds")
-    assert "auxiliaries" not in res.flows.extra
+    assert res.flows.auxiliaries is None
     assert not set(aux.LINES) & set(res.losses())

@@ -102,7 +102,7 @@ def test_thermostat_never_runs_against_its_hysteresis(cycle):
     r = qsim.simulate(v, cycle, strategy="thermostat")
     on = r.flows.engine.on
     s0 = _start_soc(r)  # the SOC each interval starts from (the chain's own)
-    bus = r.flows.extra["timeseries"]["bus_power_w"]
+    bus = r.flows.hybrid.timeseries["bus_power_w"]
     forced = bus > v.battery.max_discharge_power_w
     prev = np.concatenate(([False], on[:-1]))
     starts = on & ~prev & ~forced
@@ -120,11 +120,11 @@ def test_thermostat_never_runs_against_its_hysteresis(cycle):
 def test_power_follower_follows_the_demand():
     v = qsim.load_vehicle("series_hev")
     r = qsim.simulate(v, "udds", strategy="power_follower")
-    info = r.flows.extra["decision"].info
+    info = r.flows.hybrid.decision.info
     p_on, p_chg = info["on_power_w"], info["charge_power_w"]
     on = r.flows.engine.on
-    p = r.flows.extra["genset"].electric_power_w
-    bus = r.flows.extra["timeseries"]["bus_power_w"]
+    p = r.flows.hybrid.genset.electric_power_w
+    bus = r.flows.hybrid.timeseries["bus_power_w"]
     # running and not charging: the genset covers the demand (within its and the battery's limits)
     follow = on & np.isclose(p, np.clip(bus, 0, v.genset.max_power_w), rtol=0, atol=1.0)
     charge = on & np.isclose(p, np.clip(bus + p_chg, 0, v.genset.max_power_w), rtol=0, atol=1.0)
@@ -166,7 +166,7 @@ def test_min_on_off_times_respected(strategy):
     v = qsim.load_vehicle("series_hev", overrides={"genset.min_on_time_s": 8.0, "genset.min_off_time_s": 5.0})
     r = qsim.simulate(v, "udds", strategy=strategy)
     on = r.flows.engine.on
-    bus = r.flows.extra["timeseries"]["bus_power_w"]
+    bus = r.flows.hybrid.timeseries["bus_power_w"]
     forced = bus > v.battery.max_discharge_power_w
     edges = np.flatnonzero(np.diff(on.astype(int))) + 1
     bounds = np.concatenate(([0], edges, [on.size]))

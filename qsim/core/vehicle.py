@@ -1,0 +1,66 @@
+"""A vehicle with its stage parameters built: what the chain and the powertrains read.
+
+:mod:`qsim.io.vehicle` builds it from a vehicle file; nothing here reads files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from qsim.battery.rint import RintParams
+from qsim.stages.accessories import AccessoryParams
+from qsim.stages.brakes import BrakeParams
+from qsim.stages.driveline import GearStageParams
+from qsim.stages.motor import MotorParams
+from qsim.stages.roadload import RoadLoadParams
+from qsim.stages.wheel import WheelParams
+
+if TYPE_CHECKING:  # type names only: a battery-electric run never loads the engine, genset or power net
+    from qsim.battery.kibam import KibamParams
+    from qsim.battery.rc import RCParams
+    from qsim.io.schema import Control, VehicleSpec
+    from qsim.powertrains.power_net import PowerNetParams
+    from qsim.stages.auxiliaries import AuxParams
+    from qsim.stages.engine import EngineParams
+    from qsim.stages.genset import GensetParams
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A validated vehicle with its stage parameters built (immutable)."""
+
+    name: str
+    powertrain: str
+    spec: VehicleSpec
+    raw: dict[str, Any]
+    source: str
+    sha256: str
+    road: RoadLoadParams  # rotating_mass_kg per gear, shape (G,)
+    wheel: WheelParams
+    brakes: BrakeParams
+    final_drive_ratio: float
+    final_drive: GearStageParams
+    gear_ratios: np.ndarray  # (G,), ones for a vehicle without gearbox
+    gearbox: GearStageParams  # efficiency per gear, shape (G,)
+    shift: str
+    upshift_speeds_mps: np.ndarray | None
+    accessories: AccessoryParams
+    motor: MotorParams | None = None
+    engine: EngineParams | None = None
+    battery: RintParams | None = None
+    battery_model: RCParams | KibamParams | None = None  # the rc and kibam models (None: rint)
+    soc_init: float = 0.0
+    regen_max_torque_nm: float = np.inf
+    derived: dict[str, float] = field(default_factory=dict)
+    auxiliaries: AuxParams | None = None  # None without [auxiliaries]
+    generator: MotorParams | None = None  # series hybrid: the genset's generator
+    genset: GensetParams | None = None  # series hybrid: the genset, with its operating line
+    control: Control | None = None  # hybrids: the supervisory strategy and its parameters
+    power_net: PowerNetParams | None = None  # conventional with [power_net]
+
+    @property
+    def test_mass_kg(self) -> float:
+        return float(self.road.mass_kg)
