@@ -10,8 +10,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import tomllib
-from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -20,14 +18,16 @@ import numpy as np
 from qsim.io import schema
 from qsim.stages.accessories import AccessoryParams
 from qsim.stages.auxiliaries import from_spec as aux_from_spec
-from qsim.battery.rint import CellTable, RintParams
+from qsim.battery.rint import RintParams
 from qsim.stages.brakes import BrakeParams
 from qsim.stages.driveline import GearStageParams
-from qsim.core.errors import MapError, QsimError, VehicleError, did_you_mean, read_text_file
-from qsim.core.maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
+from qsim.core.errors import QsimError, VehicleError, read_text_file
+from qsim.core.maps import Curve, Map2D
 from qsim.stages.motor import MotorParams
 from qsim.core.vehicle import Vehicle
-from qsim.io.resources import locate, resolve
+from qsim.io import map_files
+from qsim.io.resources import resolve
+from qsim.io.schema_errors import pydantic_error
 from qsim.powertrains import registry
 from qsim.stages.roadload import RoadLoadParams
 from qsim.stages.wheel import WheelParams
@@ -43,109 +43,6 @@ FUELS = {  # LHV J/kg, density kg/L, g CO2 per g fuel (carbon mass fraction × 4
 
 # --------------------------------------------------------------------------------------------
 # Loading and validation
-
-
-# pydantic names the branch of a union in the error location ("list[...]", "constrained-float",
-# the tag of a discriminated union); these say nothing to the user and are left out of key paths
-_UNION_TAGS = {"physical", "coastdown", "map", "loss_model", "dc"}
-
-
-def _format_loc(loc: tuple) -> str:
-    parts: list[str] = []
-    for item in loc:
-        if isinstance(item, int):
-            parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
-        elif item in _UNION_TAGS and parts and parts[-1] in ("road_load", "motor", "generator"):
-            continue
-        elif isinstance(item, str) and (item.startswith("function-") or item.startswith("constrained-")
-                                         or "[" in item or item in ("float", "int", "str", "bool", "list")):
-            continue
-        else:
-            parts.append(str(item))
-    return ".".join(parts)
-
-
-def _model_for(loc: tuple):
-    """The pydantic model class at a location, for 'did you mean' suggestions."""
-    model: Any = schema.VehicleSpec
-    for item in loc[:-1]:
-        if isinstance(item, int):
-            continue
-        if item in ("physical",):
-            model = schema.RoadLoadPhysical
-            continue
-        if item == "coastdown":
-            model = schema.RoadLoadCoastdown
-            continue
-        if item in ("map", "loss_model", "dc") and model is None:
-            continue
-        fields = getattr(model, "model_fields", {})
-        if item in fields:
-            ann = fields[item].annotation
-            model = _first_model(ann, item)
-        elif item == "map":
-            model = schema.MotorMap
-        elif item == "loss_model":
-            model = schema.MotorLossModel
-        elif item == "dc":
-            model = schema.MotorDC
-    return model
-
-
-def _first_model(annotation, name):
-    import typing
-    if isinstance(annotation, type) and issubclass(annotation, schema.BaseModel):
-        return annotation
-    for arg in typing.get_args(annotation):
-        m = _first_model(arg, name)
-        if m is not None:
-            return m
-    return None
-
-
-def _pydantic_error(exc, label: str) -> VehicleError:
-    # an unknown key first: a misspelt required key is also reported missing, and the
-    # "did you mean" of the unknown one is the useful message; then the most specific (deepest)
-    # location, e.g. the bad list item rather than "not a float" for a float-or-list key
-    errors = sorted(exc.errors(), key=lambda e: (e.get("type") != "extra_forbidden", -len(e.get("loc", ()))))
-    err = errors[0]
-    loc = tuple(err.get("loc", ()))
-    path = _format_loc(loc)
-    kind = err.get("type", "")
-    ctx = err.get("ctx") or {}
-    got = err.get("input")
-    if kind == "extra_forbidden":
-        model = _model_for(loc)
-        choices = list(getattr(model, "model_fields", {}).keys()) if model else []
-        hint = did_you_mean(str(loc[-1]), choices)
-        fix = hint or (f"known keys here: {', '.join(choices)}" if choices else "remove it")
-        return VehicleError(f"unknown key {path}", file=label, fix=fix)
-    if kind == "missing":
-        return VehicleError(f"missing key {path}", file=label, fix="add it (see 'qsim schema')")
-    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-        op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
-        bound = next(iter(ctx.values()))
-        return VehicleError(f"{path} must be {op} {bound} (got {got!r})", file=label, fix="correct the value")
-    if kind == "literal_error":
-        return VehicleError(f"{path}: {got!r} is not one of {ctx.get('expected')}", file=label,
-                            fix="use one of the listed values")
-    if kind == "union_tag_invalid":
-        return VehicleError(f"{path}.model: {ctx.get('tag')!r} is not one of {ctx.get('expected_tags')}",
-                            file=label, fix="name the stage's model explicitly")
-    if kind == "union_tag_not_found":
-        return VehicleError(f"{path}: missing key model", file=label,
-                            fix="name the stage's model, e.g. model = \"physical\"")
-    if kind == "value_error":
-        msg = str(err.get("msg", "")).removeprefix("Value error, ")
-        where = f"{path}: " if path else ""
-        return VehicleError(f"{where}{msg}", file=label, fix="correct the vehicle file")
-    if kind.endswith("_type") or kind.endswith("_parsing"):
-        want = {"int": "an integer", "float": "a number", "string": "a string", "bool": "true or false",
-                "list": "a list", "dict": "a table", "model": "a table"}.get(kind.split("_")[0], kind.split("_")[0])
-        return VehicleError(f"{path} must be {want} (got {got!r})", file=label, fix="correct the type")
-    if kind == "too_short":
-        return VehicleError(f"{path} must not be empty", file=label, fix="give at least one value")
-    return VehicleError(f"{path}: {err.get('msg')}", file=label, fix="see 'qsim schema'")
 
 
 def set_dotted(raw: dict[str, Any], key: str, value: Any) -> None:
@@ -205,7 +102,7 @@ def validate_spec(raw: dict[str, Any], label: str) -> schema.VehicleSpec:
     try:
         return schema.VehicleSpec.model_validate(raw)
     except ValidationError as exc:
-        raise _pydantic_error(exc, label) from None
+        raise pydantic_error(exc, label) from None
 
 
 def copy_tree(value: Any) -> Any:
@@ -230,126 +127,6 @@ def build_vehicle(raw: dict[str, Any], label: str, overrides: dict[str, Any] | N
         return _build(spec, raw, label, base, digest)
     except QsimError as exc:
         raise exc.with_file(label) from None
-
-
-# --------------------------------------------------------------------------------------------
-# Maps referenced by vehicles (cached by resolved path and modification time). The cached arrays are
-# shared by every vehicle that uses the file, so they are made read-only: a stage that wrote into
-# one would silently change every later run.
-
-
-def _frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
-    for a in arrays:
-        a.flags.writeable = False
-    return arrays
-
-
-@lru_cache(maxsize=128)
-def _motor_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    cols = read_table(Path(path), ("speed_radps", "torque_nm", "efficiency"))
-    w, t, eta = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["efficiency"],
-                               ("speed_radps", "torque_nm", "efficiency"), path)
-    bad = ~((eta > 0.0) & (eta <= 1.0))
-    if bad.any():
-        i, j = np.argwhere(bad)[0]
-        raise MapError(f"efficiency {eta[i, j]:g} at speed_radps={w[i]:g}, torque_nm={t[j]:g} is outside (0, 1]",
-                       file=path, fix="efficiencies must be in (0, 1]")
-    return _frozen(w, t, efficiency_to_loss(w, t, eta))
-
-
-@lru_cache(maxsize=128)
-def _envelope(path: str, mtime: float, second: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    cols = read_table(Path(path), ("speed_radps", "max_torque_nm", second))
-    check_increasing(cols["speed_radps"], "speed_radps", path)
-    return _frozen(cols["speed_radps"], cols["max_torque_nm"], cols[second])
-
-
-@lru_cache(maxsize=128)
-def _fuel_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fuel-rate grid in g/s, from a ``fuel_rate_gps`` map or a ``bsfc_gpkwh`` (BSFC) map.
-
-    A BSFC map gives ``ṁ = BSFC·T·ω / 3.6e6``; it says nothing at zero power, so its torque and speed
-    axes must start above zero (the engine stage continues the fuel rate linearly below the lowest
-    torque).
-    """
-    header = Path(path).read_text(encoding="utf-8", errors="replace").lstrip().splitlines()[0]
-    if "fuel_rate_gps" not in header and "bsfc_gpkwh" in header:
-        cols = read_table(Path(path), ("speed_radps", "torque_nm", "bsfc_gpkwh"))
-        w, t, bsfc = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["bsfc_gpkwh"],
-                                    ("speed_radps", "torque_nm", "bsfc_gpkwh"), path)
-        if w[0] <= 0 or t[0] <= 0:
-            raise MapError("a BSFC map needs speed_radps and torque_nm above 0", file=path,
-                           fix="drop the zero-speed and zero-torque rows, or give fuel_rate_gps instead")
-        if np.any(bsfc <= 0):
-            raise MapError("bsfc_gpkwh must be > 0", file=path, fix="correct the map")
-        return _frozen(w, t, bsfc * w[:, None] * t[None, :] / 3.6e6)
-    cols = read_table(Path(path), ("speed_radps", "torque_nm", "fuel_rate_gps"))
-    w, t, f = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["fuel_rate_gps"],
-                             ("speed_radps", "torque_nm", "fuel_rate_gps"), path)
-    if np.any(f < 0):
-        raise MapError("negative fuel rate", file=path, fix="fuel rates must be >= 0")
-    return _frozen(w, t, f)
-
-
-@lru_cache(maxsize=128)
-def _loss_torque_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    cols = read_table(Path(path), ("speed_radps", "torque_nm", "loss_torque_nm"))
-    return _frozen(*grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["loss_torque_nm"],
-                                   ("speed_radps", "torque_nm", "loss_torque_nm"), path))
-
-
-BATTERY_COLUMNS = ("temperature_c", "soc", "ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah",
-                   "coulombic_efficiency")
-
-
-@lru_cache(maxsize=128)
-def _cell_table(path: str, mtime: float, temperature_c: float) -> CellTable:
-    cols = read_table(Path(path), BATTERY_COLUMNS)
-    temps = distinct(cols["temperature_c"])
-    per_t = []
-    for temp in temps:
-        sel = cols["temperature_c"] == temp
-        order = np.argsort(cols["soc"][sel])
-        rows = {k: v[sel][order] for k, v in cols.items()}
-        check_increasing(rows["soc"], f"soc (at temperature_c={temp:g})", path)
-        if np.any(rows["soc"] < 0) or np.any(rows["soc"] > 1):
-            raise MapError(f"soc outside [0, 1] at temperature_c={temp:g}", file=path, fix="give SOC as a fraction")
-        for k in ("ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah"):
-            if np.any(rows[k] <= 0):
-                raise MapError(f"{k} must be > 0 (at temperature_c={temp:g})", file=path, fix="correct the table")
-        ce = rows["coulombic_efficiency"]
-        if np.any((ce <= 0) | (ce > 1)):
-            raise MapError("coulombic_efficiency must be in (0, 1]", file=path, fix="correct the table")
-        per_t.append(rows)
-    # interpolate linearly between the two table temperatures around the requested one (clamped)
-    if temperature_c <= temps[0] or temps.size == 1:
-        i0 = i1 = 0 if temperature_c <= temps[0] else temps.size - 1
-        w = 0.0
-    elif temperature_c >= temps[-1]:
-        i0 = i1 = temps.size - 1
-        w = 0.0
-    else:
-        i1 = int(np.searchsorted(temps, temperature_c))
-        i0 = i1 - 1
-        w = (temperature_c - temps[i0]) / (temps[i1] - temps[i0])
-    a, b = per_t[i0], per_t[i1]
-    soc = distinct(np.concatenate((a["soc"], b["soc"])))  # (np.union1d)
-    lo, hi = max(a["soc"][0], b["soc"][0]), min(a["soc"][-1], b["soc"][-1])
-    soc = soc[(soc >= lo) & (soc <= hi)]
-
-    def mix(key: str) -> np.ndarray:
-        return (1 - w) * np.interp(soc, a["soc"], a[key]) + w * np.interp(soc, b["soc"], b[key])
-
-    soc, ocv, r_dis, r_chg = _frozen(soc, mix("ocv_v"), mix("r_discharge_ohm"), mix("r_charge_ohm"))
-    return CellTable(soc=soc, ocv_v=ocv, r_discharge_ohm=r_dis, r_charge_ohm=r_chg, capacity_ah=float(mix("capacity_ah").mean()),
-                     coulombic_efficiency=float(mix("coulombic_efficiency").mean()), source=path)
-
-
-def _file(ref: str, base: Path, key: str) -> tuple[str, float]:
-    try:
-        return locate(ref, "maps", base_dir=base)
-    except QsimError as exc:
-        raise VehicleError(f"{key}: {exc.what}", fix=exc.fix) from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -392,8 +169,8 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
         eff = np.asarray(gb.efficiency if isinstance(gb.efficiency, list) else [gb.efficiency] * ratios.size)
         loss_map = None
         if gb.model == "map":
-            p, m = _file(gb.loss_map, base, "gearbox.loss_map")
-            x, y, z = _loss_torque_map(p, m)
+            p, m = map_files.file_ref(gb.loss_map, base, "gearbox.loss_map")
+            x, y, z = map_files.loss_torque_map(p, m)
             loss_map = Map2D(x, y, z, z_name="loss_torque_nm", source=p)
         gearbox = GearStageParams(efficiency=eff, spin_loss_w=gb.spin_loss_w, loss_map=loss_map)
         shift = gb.shift
@@ -405,8 +182,8 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
         shift, upshift, j_gb = "min_fuel", None, 0.0
     fd_map = None
     if fd.model == "map":
-        p, m = _file(fd.loss_map, base, "final_drive.loss_map")
-        x, y, z = _loss_torque_map(p, m)
+        p, m = map_files.file_ref(fd.loss_map, base, "final_drive.loss_map")
+        x, y, z = map_files.loss_torque_map(p, m)
         fd_map = Map2D(x, y, z, z_name="loss_torque_nm", source=p)
     final_drive = GearStageParams(efficiency=fd.efficiency, spin_loss_w=fd.spin_loss_w, loss_map=fd_map)
 
@@ -496,8 +273,8 @@ def _replace(obj, **kw):
 
 
 def _battery(b: schema.Battery, base: Path) -> tuple[RintParams, float]:
-    p, m = _file(b.cell, base, "battery.cell")
-    table = _cell_table(p, m, float(b.temperature_c))
+    p, m = map_files.file_ref(b.cell, base, "battery.cell")
+    table = map_files.cell_table(p, m, float(b.temperature_c))
     inf = np.inf
     params = RintParams(
         cell=table, cells_series=b.cells_series, cells_parallel=b.cells_parallel, soc_min=b.soc_min,
@@ -522,35 +299,16 @@ def _battery_model(b: schema.Battery, rint_params: RintParams):
     return None
 
 
-@lru_cache(maxsize=128)
-def _motor_maps(path: str, mtime: float, env_path: str, env_mtime: float, policy: str) -> tuple[Map2D, Curve, Curve]:
-    """A map machine's loss map and envelope curves (immutable: shared by every vehicle built from
-    the same files, e.g. a sweep's probe vehicles)."""
-    w, t, loss = _motor_map(path, mtime)
-    ew, tmax, tmin = _envelope(env_path, env_mtime, "min_torque_nm")
-    return (Map2D(w, t, loss, z_name="loss_w", source=path, policy=policy),
-            Curve(ew, tmax, y_name="max_torque_nm", source=env_path),
-            Curve(ew, tmin, y_name="min_torque_nm", source=env_path))
-
-
-@lru_cache(maxsize=128)
-def _envelope_peaks(path: str, mtime: float) -> tuple[float, float, bool]:
-    """A motor envelope's peak torque and peak power on its table points, and whether its signs
-    are right (max ≥ 0, min ≤ 0): per file, not per vehicle built."""
-    ew, tmax, tmin = _envelope(path, mtime, "min_torque_nm")
-    return tmax.max(), (tmax * ew).max(), not (np.any(tmax < 0) or np.any(tmin > 0))
-
-
 def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> MotorParams:
     inf = np.inf
     if mo.model == "map":
-        p, m = _file(mo.efficiency_map, base, f"{key}.efficiency_map")
-        pe, me = _file(mo.envelope, base, f"{key}.envelope")
-        peak_torque, peak_power, signs_ok = _envelope_peaks(pe, me)
+        p, m = map_files.file_ref(mo.efficiency_map, base, f"{key}.efficiency_map")
+        pe, me = map_files.file_ref(mo.envelope, base, f"{key}.envelope")
+        peak_torque, peak_power, signs_ok = map_files.envelope_peaks(pe, me)
         if not signs_ok:
             raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
                                fix=f"check {pe}")
-        loss_map, max_torque, min_torque = _motor_maps(p, m, pe, me, mo.out_of_range)
+        loss_map, max_torque, min_torque = map_files.motor_maps(p, m, pe, me, mo.out_of_range)
         scale = 1.0
         if mo.peak_torque_nm is not None:
             scale = mo.peak_torque_nm / peak_torque
@@ -576,24 +334,13 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
                        max_speed_radps=mo.max_speed_radps or (supply / k if np.isfinite(supply) else inf))
 
 
-@lru_cache(maxsize=128)
-def _engine_maps(path: str, mtime: float, env_path: str, env_mtime: float) -> tuple[Map2D, Curve, Curve]:
-    """An engine's fuel map, full-load and closed-throttle curves (immutable: shared by every vehicle
-    built from the same files)."""
-    w, t, f = _fuel_map(path, mtime)
-    ew, tmax, tct = _envelope(env_path, env_mtime, "closed_throttle_torque_nm")
-    return (Map2D(w, t, f, z_name="fuel_rate_gps", source=path, policy="extrapolate"),
-            Curve(ew, tmax, y_name="max_torque_nm", source=env_path),
-            Curve(ew, np.minimum(tct, 0.0), y_name="closed_throttle_torque_nm", source=env_path))
-
-
 def _engine(e: schema.Engine, base: Path) -> EngineParams:
     from qsim.stages.engine import EngineParams
 
-    p, m = _file(e.fuel_map, base, "engine.fuel_map")
-    pe, me = _file(e.envelope, base, "engine.envelope")
-    ew, tmax, _ = _envelope(pe, me, "closed_throttle_torque_nm")
-    fuel_map, max_torque, closed_throttle = _engine_maps(p, m, pe, me)
+    p, m = map_files.file_ref(e.fuel_map, base, "engine.fuel_map")
+    pe, me = map_files.file_ref(e.envelope, base, "engine.envelope")
+    ew, tmax, _ = map_files.envelope(pe, me, "closed_throttle_torque_nm")
+    fuel_map, max_torque, closed_throttle = map_files.engine_maps(p, m, pe, me)
     scale = 1.0
     if e.peak_torque_nm is not None:
         scale = e.peak_torque_nm / tmax.max()

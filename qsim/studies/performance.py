@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from qsim.stages import auxiliaries as aux_stage
 from qsim.core.solve import solve_increasing
-from qsim.studies.forward import _input_torque, _Stages, _wheel_torque, elec_power
+from qsim.studies.forward_stages import Stages, elec_power, wheel_torque
 from qsim.stages.motor import torque_limits
 from qsim.stages.roadload import road_load
 from qsim.io.vehicle import Vehicle, load_vehicle
@@ -99,7 +99,7 @@ def _gears(veh: Vehicle, nd: int):
     return replace(c, gearbox=gb, gear_ratio=veh.gear_ratios.reshape(shape)), m_rot
 
 
-def _stage_params(veh: Vehicle) -> _Stages:
+def _stage_params(veh: Vehicle) -> Stages:
     one = SimpleNamespace(speed_mps=np.array([10.0]), dt_s=np.array([1.0]), time_s=np.array([1.0]), extra={})
     aux = aux_stage.evaluate(veh.auxiliaries, one, np.zeros(1, dtype=bool))
     el = veh.accessories.electrical_power_w + np.ravel(aux_stage.bus_power(aux))[0]
@@ -107,7 +107,7 @@ def _stage_params(veh: Vehicle) -> _Stages:
         const = el + veh.accessories.mechanical_power_w
     else:  # engine shaft power for the loads (electric ones through the alternator)
         const = veh.accessories.mechanical_power_w + el / veh.accessories.alternator_efficiency
-    return _Stages(veh=veh, road=veh.road, gearbox=veh.gearbox, gear_ratio=1.0, m_eff_kg=np.nan,
+    return Stages(veh=veh, road=veh.road, gearbox=veh.gearbox, gear_ratio=1.0, m_eff_kg=np.nan,
                    radius_m=veh.wheel.radius_m, const_load_w=float(const))
 
 
@@ -137,7 +137,7 @@ def envelope(vehicle: Vehicle | str, speed_mps: F64, grade_rad: float | F64 = 0.
         w_e = np.where(first & (w_in < w_peak), w_peak, w_in)  # first-gear launch on a slipping clutch
         ok = (w_e >= e.idle_speed_radps) & (w_e <= e.max_speed_radps)
         t_in = np.where(ok, np.maximum(e.max_torque(w_e) * e.torque_scale - c.const_load_w / w_e, 0.0), 0.0)
-    t_w = _wheel_torque(c, t_in, w_w)
+    t_w = wheel_torque(c, t_in, w_w)
     f = t_w / c.radius_m
     if veh.wheel.adhesion_coefficient is not None:
         f = np.minimum(f, wheel(veh.wheel, f, v).adhesion_limit_n)
