@@ -1,21 +1,20 @@
 """The ``qsim`` command line: a thin layer over the library.
 
 Library errors (:class:`qsim.core.errors.QsimError`) become one ``Error: …`` line on stderr and exit
-code 1, never a traceback.
+code 1, never a traceback (:mod:`qsim.cli.common`, shared by every command).
 """
 
 from __future__ import annotations
 
 import gc
-import json
 import sys
 
 import click
 
 from qsim._version import __version__
-from qsim.core.errors import QsimError
+from qsim.cli.common import LazyChoice, error_lines, format_option, strategy_names, to_json
+from qsim.kernels import allocator
 
-EXIT_ERROR = 1
 EXIT_TRACE_MISS = 3
 
 
@@ -47,22 +46,8 @@ class QsimGroup(click.Group):
         return command
 
     def invoke(self, ctx):
-        try:
+        with error_lines():
             return super().invoke(ctx)
-        except QsimError as exc:
-            click.echo(f"Error: {exc.message}", err=True)
-            ctx.exit(EXIT_ERROR)
-        except KeyboardInterrupt:
-            click.echo("Error: interrupted", err=True)
-            ctx.exit(130)
-
-
-def _json(obj) -> str:
-    return json.dumps(obj, indent=2, allow_nan=False, default=float)
-
-
-format_option = click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
-                             show_default=True, help="Output format.")
 
 
 @click.group(cls=QsimGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -105,7 +90,7 @@ def cli() -> None:
               help="Also draw plots (.png/.svg/.pdf, needs qsim[plot]); several kinds go to FILE_<kind>.png.")
 @click.option("--plot-kind", default="all", show_default=True, metavar="KIND",
               help="speed, power, soc, engine_map, motor_map, generator_map, losses or all.")
-@click.option("--strategy", type=click.Choice(["thermostat", "power_follower", "ecms", "dp"]),
+@click.option("--strategy", type=LazyChoice(strategy_names),
               help="Series hybrids: supervisory strategy, overrides the vehicle's [control] strategy.")
 @click.option("--vs-optimum", is_flag=True,
               help="Series hybrids: also report the gap to the dynamic-programming optimum.")
@@ -151,7 +136,7 @@ def run(vehicle, cycle, fmt, output, soc_init, trace_miss, strict, breakdown, ph
         for p in plot_result(result, plot_kind, plot_file):
             click.echo(f"plot written to {p}", err=(fmt == "json"))
     if fmt == "json":
-        click.echo(_json({**s, "phases": report} if phases else s))
+        click.echo(to_json({**s, "phases": report} if phases else s))
     else:
         from qsim.reports.render import print_tables, summary_table
 
@@ -183,7 +168,7 @@ def cycles(fmt):
 
     rows = [load_cycle(n).stats() for n in bundled_names("cycles")]
     if fmt == "json":
-        click.echo(_json(rows))
+        click.echo(to_json(rows))
         return
     from rich.console import Console
 
@@ -218,7 +203,7 @@ def vehicles(fmt):
         rows.append({"name": n, "powertrain": raw.get("powertrain"), "description": raw.get("description", ""),
                      "path": str(path)})
     if fmt == "json":
-        click.echo(_json(rows))
+        click.echo(to_json(rows))
         return
     from rich.console import Console
 
@@ -238,7 +223,7 @@ def schema():
     """
     from qsim.io.schema import VehicleSpec
 
-    click.echo(_json(VehicleSpec.model_json_schema()))
+    click.echo(to_json(VehicleSpec.model_json_schema()))
 
 
 @cli.command()
@@ -257,7 +242,7 @@ def show(vehicle, fmt):
     doc = {"name": veh.name, "powertrain": veh.powertrain, "source": veh.source, "sha256": veh.sha256,
            "derived": veh.derived, "spec": veh.spec.model_dump(mode="json", exclude_none=True)}
     if fmt == "json":
-        click.echo(_json(doc))
+        click.echo(to_json(doc))
         return
     from rich.console import Console
     from rich.table import Table
@@ -285,10 +270,11 @@ def show(vehicle, fmt):
 
 
 def main() -> None:  # console-script entry point
+    allocator.tune()  # a process-wide setting: the program applies it, not `import qsim`
     # What the imports built lives until the process ends: take it out of the cyclic garbage
     # collector's sight, so that neither a collection during the command nor the interpreter's
-    # shutdown walks those ~40 000 objects again (the shutdown's walk took 55–70 ms of every
-    # `qsim run`). Objects the command creates are collected as usual.
+    # shutdown walks those objects again (README, Speed). Objects the command creates are
+    # collected as usual.
     gc.freeze()
     cli(prog_name="qsim")
 

@@ -6,18 +6,10 @@ Plain click commands, attached to the ``qsim`` group in :mod:`qsim.cli.app`; lib
 
 from __future__ import annotations
 
-import json
-
 import click
 
+from qsim.cli.common import format_option, to_json
 from qsim.core.errors import OptionError
-
-format_option = click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
-                             show_default=True, help="Output format.")
-
-
-def _json(obj) -> str:
-    return json.dumps(obj, indent=2, allow_nan=False, default=float)
 
 
 def _fmt(x, spec: str, none: str = "—") -> str:
@@ -52,7 +44,7 @@ def estimate(vehicle, trip, wh_per_km, ambient_temp_c, soc_init, fmt):
 
     out = run_estimate(vehicle, trip, wh_per_km=wh_per_km, ambient_temp_c=ambient_temp_c, soc_init=soc_init)
     if fmt == "json":
-        click.echo(_json(out))
+        click.echo(to_json(out))
         return
     from rich.console import Console
     from rich.table import Table
@@ -158,7 +150,7 @@ def circuit(vehicle, route, strategies, target_lap_time, laps, initial_speed_kmh
     if output:
         _write_profiles(output, results)
     if fmt == "json":
-        click.echo(_json(rows))
+        click.echo(to_json(rows))
         return
     from rich.console import Console
     from rich.table import Table
@@ -238,7 +230,7 @@ def perf(vehicle, grade_speed_kmh, grade, fmt):
         raise OptionError(f"--grade must be a rise over run between -1 and 1 (got {grade})", fix="e.g. 0.06 for 6 %")
     s = performance(vehicle, grade_speed_mps=grade_speed_kmh / 3.6, grade=grade).summary(0)
     if fmt == "json":
-        click.echo(_json(s))
+        click.echo(to_json(s))
         return
     from rich.console import Console
     from rich.table import Table
@@ -280,7 +272,7 @@ def powernet(vehicle, cycle, fmt):
 
     out = fuel_effect(vehicle, cycle)
     if fmt == "json":
-        click.echo(_json(out))
+        click.echo(to_json(out))
         return
     from rich.console import Console
     from rich.table import Table

@@ -4,34 +4,23 @@ Thin: the work is in :mod:`qsim.studies.range_test`, :mod:`qsim.studies.label`, 
 :mod:`qsim.stages.charger`. Library errors (:class:`~qsim.core.errors.QsimError`) propagate to the group
 (:class:`qsim.cli.app.QsimGroup`), which prints one ``Error: …`` line and exits 1.
 
-Wiring (in ``qsim/cli/app.py``)::
-
-    from qsim.cli.reg import label_command, range_command
-    cli.add_command(range_command)
-    cli.add_command(label_command)
-
-and for ``qsim run --phases``: :func:`phase_report` (raises before anything is printed when the
+Wiring: ``qsim/cli/app.py`` loads the two commands on first use (``LAZY_COMMANDS``), and for
+``qsim run --phases`` calls: :func:`phase_report` (raises before anything is printed when the
 cycle has no phases) and :func:`print_phase_report` (tables).
 """
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import click
 
+from qsim.cli.common import format_option, to_json
 from qsim.reports.figures import kwh as _kwh
 
-_format_option = click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
-                              show_default=True, help="Output format.")
 _charger_option = click.option("--charger-efficiency", type=float, default=None, metavar="ETA",
                                help="Constant charger efficiency (0 < ETA <= 1) instead of the vehicle's "
                                     "[charger] (default without one: 0.90).")
-
-
-def _json(obj) -> str:
-    return json.dumps(obj, indent=2, allow_nan=False, default=float)
 
 
 def _console():
@@ -138,7 +127,7 @@ def print_phase_report(rows: list[dict[str, Any]], console=None) -> None:
               help="Give up after this many laps.")
 @_charger_option
 @click.option("--laps/--no-laps", "show_laps", default=True, show_default=True, help="Show the per-lap table.")
-@_format_option
+@format_option
 def range_command(vehicle, cycle, stop_on_miss, max_laps, charger_efficiency, show_laps, fmt):
     """Range of an electric VEHICLE: repeat a cycle from full charge until the battery is empty.
 
@@ -158,7 +147,7 @@ def range_command(vehicle, cycle, stop_on_miss, max_laps, charger_efficiency, sh
                     charger_efficiency=charger_efficiency)
     s = res.summary()
     if fmt == "json":
-        click.echo(_json(s))
+        click.echo(to_json(s))
         return
     from rich.table import Table
 
@@ -212,7 +201,7 @@ def range_command(vehicle, cycle, stop_on_miss, max_laps, charger_efficiency, sh
 @click.command("label")
 @click.argument("vehicle")
 @_charger_option
-@_format_option
+@format_option
 def label_command(vehicle, charger_efficiency, fmt):
     """US city / highway / combined label figures and WLTP combined consumption of VEHICLE.
 
@@ -229,7 +218,7 @@ def label_command(vehicle, charger_efficiency, fmt):
 
     doc = label(vehicle, charger_efficiency=charger_efficiency)
     if fmt == "json":
-        click.echo(_json(doc))
+        click.echo(to_json(doc))
         return
     from rich.table import Table
 

@@ -1,53 +1,21 @@
 """``qsim sweep``, ``qsim table``, ``qsim baseline`` and ``qsim check`` (attached to the ``qsim`` group).
 
-Each command turns library errors into one ``Error: …`` line and exit code 1 itself, so it behaves
-the same attached to :data:`qsim.cli.app.cli` or run on its own.
+Each command turns library errors into one ``Error: …`` line and exit code 1 itself
+(:func:`qsim.cli.common.reports_errors`), so it behaves the same attached to :data:`qsim.cli.app.cli`
+or run on its own.
 """
 
 from __future__ import annotations
 
-import functools
-import json
 import sys
 import time
 
 import click
 
-from qsim.core.errors import QsimError
+from qsim.cli.common import format_option, reports_errors, to_json
 
-EXIT_ERROR = 1
-
-
-def _errors(fn):
-    @functools.wraps(fn)
-    def wrapper(*args, **kwargs):
-        try:
-            return fn(*args, **kwargs)
-        except QsimError as exc:
-            click.echo(f"Error: {exc.message}", err=True)
-            sys.exit(EXIT_ERROR)
-        except KeyboardInterrupt:
-            click.echo("Error: interrupted (a sweep keeps its finished parts: complete it with --resume)", err=True)
-            sys.exit(130)
-
-    return wrapper
-
-
-def _json(obj) -> str:
-    return json.dumps(obj, indent=2, allow_nan=False, default=lambda x: None)
-
-
-def _clean(obj):
-    """NaN/inf → None, recursively (for JSON output)."""
-    import math
-
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_clean(v) for v in obj]
-    return obj
+# a sweep interrupted with Ctrl-C says how to go on
+_errors = reports_errors("interrupted (a sweep keeps its finished parts: complete it with --resume)")
 
 
 # --------------------------------------------------------------------------------------------
@@ -105,7 +73,7 @@ def _progress(quiet: bool, label: str, duration_s: float):
 
 def _print_analysis(a: dict, fmt: str) -> None:
     if fmt == "json":
-        click.echo(_json(_clean(a)))
+        click.echo(to_json(a))
         return
     from rich.console import Console
     from rich.table import Table
@@ -143,8 +111,7 @@ summary_options = [
     click.option("--top", type=click.IntRange(1), default=10, show_default=True, help="Variants to show."),
     click.option("--maximize", is_flag=True, help="Rank the largest values first."),
     click.option("--cycle", "only_cycle", help="Rank by this cycle only (default: mean over the cycles)."),
-    click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
-                 help="Output format."),
+    format_option,
 ]
 
 
@@ -303,8 +270,7 @@ def baseline(vehicles, cycles, output):
 @click.option("--rtol", type=click.FloatRange(0), default=1e-3, show_default=True, help="Relative tolerance.")
 @click.option("--atol", type=click.FloatRange(0), default=1e-6, show_default=True,
               help="Absolute tolerance, in each line's own SI unit (J, m, s, fraction).")
-@click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
-              help="Output format.")
+@format_option
 @click.option("--junit", type=click.Path(dir_okay=False), help="Also write a JUnit XML report (for CI).")
 @_errors
 def check(baseline_file, rtol, atol, fmt, junit):
@@ -327,7 +293,7 @@ def check(baseline_file, rtol, atol, fmt, junit):
 
         atomic_write(junit, lambda fh: fh.write(bl.junit_xml(report)), mode="w")
     if fmt == "json":
-        click.echo(_json(_clean(report.as_dict())))
+        click.echo(to_json(report.as_dict()))
     else:
         from rich.console import Console
         from rich.table import Table

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import asdict
 from pathlib import Path
 
 import click
 
+from qsim.cli.common import error_lines
 from qsim.core.errors import QsimError
 from qsim.io.trip import Trip, TripOptions
 from qsim.io.trip_io import import_trip, parse_column_map, write_trip_csv
@@ -86,7 +86,7 @@ def import_command(file: Path, output: Path, columns: str | None, smooth_s: floa
       qsim trip import ride.gpx -o ride.csv
       qsim trip import log.csv -o ride.csv --columns time=Zeit,lat=Breite,lon=Laenge,alt=Hoehe
     """
-    try:
+    with error_lines():  # also when the group is used on its own
         if output.resolve() == file.resolve():
             raise QsimError("output would overwrite the input", file=str(output),
                             fix="give another -o file")
@@ -94,9 +94,6 @@ def import_command(file: Path, output: Path, columns: str | None, smooth_s: floa
                               max_speed_mps=max_speed_mps, gap_s=gap_s)
         result = import_trip(file, columns=parse_column_map(columns), **asdict(options))
         write_trip_csv(result, output)
-    except QsimError as err:
-        click.echo(f"Error: {err.message}", err=True)
-        sys.exit(1)
     for line in summary_lines(result, options):
         click.echo(line)
     click.echo(f"wrote {output}")

@@ -7,14 +7,11 @@ etc.
 
 from __future__ import annotations
 
-import json
-
 import click
 
+from qsim.cli.common import format_option, to_json
 from qsim.core.errors import OptionError
 
-_fmt = click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table", show_default=True,
-                    help="Output format.")
 _soc = click.option("--soc-init", type=float, help="Initial state of charge (fraction) for the runs made here.")
 _miss = click.option("--trace-miss", type=click.Choice(["flag", "follow"]), default="flag", show_default=True,
                      help="Trace-miss mode for the runs made here (saved results keep theirs).")
@@ -22,7 +19,7 @@ _miss = click.option("--trace-miss", type=click.Choice(["flag", "follow"]), defa
 
 @click.command()
 @click.argument("items", nargs=-1, required=True, metavar="A B [C…]")
-@_fmt
+@format_option
 @_soc
 @_miss
 def compare(items: tuple[str, ...], fmt: str, soc_init: float | None, trace_miss: str) -> None:
@@ -43,7 +40,7 @@ def compare(items: tuple[str, ...], fmt: str, soc_init: float | None, trace_miss
         raise OptionError("compare needs at least two items", fix="give A B [C…]")
     comparison = compare_runs([load_item(x, soc_init=soc_init, trace_miss=trace_miss) for x in items])
     if fmt == "json":
-        click.echo(json.dumps(comparison.to_dict(), indent=2, allow_nan=False, default=float))
+        click.echo(to_json(comparison.to_dict()))
         return
     from rich.console import Console
 

@@ -1,0 +1,109 @@
+"""What every qsim command shares: JSON output, the ``Error: …`` line, the ``--format`` option.
+
+**JSON.** :func:`to_json` always writes valid JSON (RFC 8259 has no NaN or infinity): a float that
+is NaN or ±inf becomes ``null``, as a missing figure does elsewhere in the output; numpy values
+become the Python numbers or lists they hold. Everything else is written as :func:`json.dumps`
+writes it, indented by 2.
+
+**Errors.** A library error (:class:`~qsim.core.errors.QsimError`) is one ``Error: …`` line on
+stderr and exit code :data:`EXIT_ERROR`, never a traceback; Ctrl-C is ``Error: interrupted`` and
+:data:`EXIT_INTERRUPTED`.
+
+This module is imported for every command, ``qsim run`` included: it loads nothing heavy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
+
+import click
+
+from qsim.core.errors import QsimError
+
+EXIT_ERROR = 1
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+
+format_option = click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
+                             show_default=True, help="Output format.")
+
+
+def jsonable(obj: Any) -> Any:
+    """``obj`` with NaN/±inf floats as None and numpy values as Python ones, dicts and lists walked."""
+    if isinstance(obj, float):  # numpy's float64 too (a float subclass)
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if obj is None or isinstance(obj, (str, int)):
+        return obj
+    if hasattr(obj, "tolist"):  # numpy scalars and arrays
+        return jsonable(obj.tolist())
+    return obj  # json.dumps names what it cannot write
+
+
+def to_json(obj: Any) -> str:
+    """The JSON text a ``--format json`` command prints (see the module docstring for NaN/inf)."""
+    return json.dumps(jsonable(obj), indent=2, allow_nan=False)
+
+
+def error_exit(message: str, code: int = EXIT_ERROR) -> NoReturn:
+    """Print ``Error: message`` on stderr and exit with ``code``."""
+    click.echo(f"Error: {message}", err=True)
+    sys.exit(code)
+
+
+@contextlib.contextmanager
+def error_lines(interrupted: str = "interrupted"):
+    """Library errors and Ctrl-C inside the block become one ``Error:`` line and the exit code."""
+    try:
+        yield
+    except QsimError as exc:
+        error_exit(exc.message)
+    except KeyboardInterrupt:
+        error_exit(interrupted, EXIT_INTERRUPTED)
+
+
+def reports_errors(interrupted: str = "interrupted"):
+    """Decorator: the command runs inside :func:`error_lines`, so it behaves the same on its own
+    as attached to the ``qsim`` group."""
+
+    def deco(fn):
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            with error_lines(interrupted):
+                return fn(*args, **kwargs)
+
+        return wrapper
+
+    return deco
+
+
+class LazyChoice(click.Choice):
+    """A :class:`click.Choice` whose names a function returns when they are first needed.
+
+    The function runs only when the option is given or help is shown, so that offering the strategy
+    registry's names (:func:`strategy_names`) does not load the registry, and the engine stages
+    behind it, into every ``qsim run``.
+    """
+
+    def __init__(self, names: Callable[[], Sequence[str]]) -> None:  # no super().__init__: it reads the names
+        self._names = names
+        self.case_sensitive = True
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        return tuple(self._names())
+
+
+def strategy_names() -> tuple[str, ...]:
+    """The series-hybrid supervisory strategies, as the registry names them."""
+    from qsim.strategies.registry import NAMES
+
+    return NAMES
