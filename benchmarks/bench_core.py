@@ -31,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 
 import qsim  # noqa: E402
 from benchmarks import peer_fastsim  # noqa: E402
+from qsim.kernels import allocator  # noqa: E402
 
 
 def _timed(fn) -> float:
@@ -114,6 +115,7 @@ ISSUE_FASTSIM_S = {"zoe": 52e-3, "fusion": 16e-3}  # FASTSim 3.1.0 on this machi
 
 
 def main(argv=None) -> int:
+    allocator.tune()  # the heap settings the qsim command runs with (qsim.kernels.allocator)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycle", default="udds")
     ap.add_argument("--repeats", type=int, default=200)

@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 import qsim  # noqa: E402
 from benchmarks import peer_fastsim  # noqa: E402
+from qsim.kernels import allocator  # noqa: E402
 
 
 def median_run(veh, cyc, strategy: str, repeats: int, warmup: int = 2) -> dict:
@@ -42,6 +43,7 @@ def median_run(veh, cyc, strategy: str, repeats: int, warmup: int = 2) -> dict:
 
 
 def main(argv=None) -> int:
+    allocator.tune()  # the heap settings the qsim command runs with (qsim.kernels.allocator)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycle", default="udds")
     ap.add_argument("--vehicle", default="series_hev")

@@ -53,6 +53,8 @@ sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
 
+from qsim.kernels import allocator  # noqa: E402
+
 VEHICLE = "compact_bev"
 CYCLE = "udds"
 SIZES = (1, 10, 100, 1_000, 10_000, 100_000)
@@ -226,6 +228,7 @@ def fastsim(n: int, processes: int) -> dict | None:
 
 
 def main(argv=None) -> int:
+    allocator.tune()  # the heap settings the qsim command runs with (qsim.kernels.allocator), child processes too
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="N ≤ 10 000 and no 100 000-variant memory run")
     ap.add_argument("--repeats", type=int, default=3)

@@ -1,10 +1,10 @@
-"""Heap settings for whole-cycle array passes (glibc only; applied once on import).
+"""Heap settings for whole-cycle array passes (glibc only), applied by an explicit :func:`tune`.
 
 A run allocates a few hundred short-lived arrays of 10–60 kB per cycle (a conventional car's gear
 candidates are 5 × 1369 doubles each). With glibc's defaults the heap is trimmed back to the
 operating system whenever more than 128 kB lie free at its top, so every run faults the same pages
-in again: a quarter of a conventional UDDS run (measured 2.42 → 1.79 ms, `benchmarks/bench_core.py`).
-qsim therefore sets the values glibc's own dynamic tuning reaches after the first large free:
+in again (README, Speed). :func:`tune` therefore sets the values glibc's own dynamic tuning reaches
+after the first large free:
 
 * ``M_MMAP_THRESHOLD`` 32 MiB: arrays below it come from the heap, not a fresh ``mmap`` each time;
 * ``M_TRIM_THRESHOLD`` 64 MiB and ``M_TOP_PAD`` 16 MiB: up to that much freed heap is kept for reuse.
@@ -12,6 +12,10 @@ qsim therefore sets the values glibc's own dynamic tuning reaches after the firs
 The cost is at most that much resident memory kept after a burst of work; no result changes.
 Nothing is changed when ``QSIM_MALLOC=system`` is set, when any ``MALLOC_*_`` tuning variable is
 already set (the user's own glibc settings win), or off glibc (macOS, Windows, musl).
+
+The settings are the whole process's, so ``import qsim`` leaves them alone: the ``qsim`` command
+(:func:`qsim.cli.app.main`) and the benchmarks call :func:`tune` at their start, and a program
+that embeds qsim may do the same.
 """
 
 from __future__ import annotations
