@@ -13,6 +13,13 @@ def kwh(j: float) -> str:
     return f"{0.0 if abs(value) < 5e-4 else value:,.3f}"
 
 
+def energy_text(j: float) -> str:
+    """kWh with three decimals; below 0.01 kWh in Wh, so a small flow never reads 0.000."""
+    if abs(j) < 0.01 * J_PER_KWH:
+        return f"{j / 3600.0:.3g} Wh"
+    return f"{kwh(j)} kWh"
+
+
 def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
     """The summary's headline numbers as (label, formatted value) rows."""
     km = s["distance_m"] / 1000.0

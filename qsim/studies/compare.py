@@ -28,7 +28,7 @@ from qsim.core.errors import OptionError, QsimError
 REQUIRED_COLUMNS = ("time_s", "dt_s", "speed_mps", "wheel_power_w", "trace_miss")
 
 
-# one colour per loss group, shared by the loss bars (qsim.reports.plots) and the Sankey diagram (qsim.reports.html)
+# one colour per loss group, shared by the loss bars (qsim.reports.plot_losses) and the Sankey diagram (qsim.reports.sankey)
 GROUP_COLORS = {
     "road": "#4c72b0", "driveline": "#dd8452", "machines": "#55a868", "engine": "#c44e52",
     "accessories": "#8172b3", "battery": "#937860", "stored": "#2a9d8f",

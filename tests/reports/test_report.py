@@ -1,4 +1,4 @@
-"""qsim.reports.html and ``qsim report``: Sankey balance, self-containment, errors, and a real browser."""
+"""qsim.reports.html, qsim.reports.sankey and ``qsim report``: Sankey balance, self-containment, errors, and a real browser."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ import qsim
 from qsim.studies.compare import read_result
 from qsim.io.output import write_timeseries
 from qsim.reports.plots import available_kinds
-from qsim.reports.html import Report, Sankey, sankey_flows, write_report
+from qsim.reports.html import Report, write_report
+from qsim.reports.sankey import Sankey, sankey_flows
 from qsim.io.resources import bundled_names
 
 from cli_helpers import error_line, invoke
