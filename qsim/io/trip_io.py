@@ -18,7 +18,8 @@ import numpy as np
 
 from qsim.core.errors import did_you_mean
 from qsim.io.output import atomic_write
-from qsim.io.trip import F64, Trip, TripError, TripOptions, build_trip
+from qsim.io.trip import Trip, TripError, TripOptions, build_trip
+from qsim.io.trip_signals import F64
 
 # Accepted CSV header names per field (matched case-insensitively after trimming spaces).
 CSV_COLUMNS: dict[str, tuple[str, ...]] = {

@@ -1,4 +1,4 @@
-"""Recorded trips (qsim.io.trip, qsim.io.trip_io, qsim trip import).
+"""Recorded trips (qsim.io.trip, qsim.io.trip_signals, qsim.io.trip_io, qsim trip import).
 
 The synthetic routes are laid out in a local east/north plane, parameterised by arc length (so
 distance, heading, curvature and elevation are known exactly), and put on the sphere with the
@@ -18,8 +18,8 @@ from click.testing import CliRunner
 
 from qsim.core.errors import QsimError
 from qsim.cli.trip import trip as trip_group
-from qsim.io.trip import (EARTH_RADIUS_M, TripError, TripOptions, bearing_rad, build_trip, haversine_m,
-                       moving_average)
+from qsim.io.trip import TripError, TripOptions, build_trip
+from qsim.io.trip_signals import EARTH_RADIUS_M, bearing_rad, haversine_m, moving_average
 from qsim.io.trip_io import ELEVATION_COLUMN, import_trip, parse_column_map, read_gpx, write_trip_csv
 
 LAT0, LON0 = 48.137, 11.575
