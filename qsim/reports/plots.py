@@ -15,6 +15,7 @@ Kinds (:data:`KINDS`):
   curves, lines of constant power; a hybrid's optimal operating line when the result carries one.
 * ``motor_map`` — motor operating points over its efficiency map (both quadrants) with its
   torque envelope.
+* ``generator_map`` — a series hybrid's generator operating points over its efficiency map.
 * ``losses`` — loss lines as bars, coloured by group, with kWh, Wh/km and % of source energy.
 
 Presentation units: km/h, kW, kWh, rpm, %, g/kWh (the data stay SI).
