@@ -14,6 +14,7 @@ import click
 
 from qsim._version import __version__
 from qsim.core.errors import QsimError
+from qsim.strategies.names import NAMES as STRATEGY_NAMES
 
 EXIT_ERROR = 1
 EXIT_TRACE_MISS = 3
@@ -105,7 +106,7 @@ def cli() -> None:
               help="Also draw plots (.png/.svg/.pdf, needs qsim[plot]); several kinds go to FILE_<kind>.png.")
 @click.option("--plot-kind", default="all", show_default=True, metavar="KIND",
               help="speed, power, soc, engine_map, motor_map, generator_map, losses or all.")
-@click.option("--strategy", type=click.Choice(["thermostat", "power_follower", "ecms", "dp"]),
+@click.option("--strategy", type=click.Choice(STRATEGY_NAMES),
               help="Series hybrids: supervisory strategy, overrides the vehicle's [control] strategy.")
 @click.option("--vs-optimum", is_flag=True,
               help="Series hybrids: also report the gap to the dynamic-programming optimum.")

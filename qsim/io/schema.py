@@ -10,6 +10,8 @@ from typing import Annotated, Literal, Union
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
+from qsim.strategies.names import NAMES, THERMOSTAT
+
 SCHEMA_VERSION = 1
 
 
@@ -442,7 +444,7 @@ class DpControl(Strict):
 class Control(Strict):
     """Supervisory control of a series hybrid (see qsim.strategies.registry)."""
 
-    strategy: Literal["thermostat", "power_follower", "ecms", "dp"] = "thermostat"
+    strategy: Literal[NAMES] = THERMOSTAT  # (Literal of a tuple: each name one choice)
     soc_target: Frac | None = Field(None, description="SOC the strategies sustain; default: battery.soc_init")
     soc_iteration: bool = Field(False, description="rule strategies: iterate the initial SOC until the cycle "
                                 "ends where it started")

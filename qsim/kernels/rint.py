@@ -22,7 +22,7 @@ estimated from the last two changes.
 Infeasible intervals (``OCV² < 4·R·P``, more power than the pack can give) follow the array solver
 exactly: the SOC the OCV is evaluated at carries the current ``2·P/OCV`` the iteration uses there,
 while the reported SOC carries the current of maximum power ``OCV/2R`` — so both solvers return
-the same numbers within the array solver's tolerance (``tests/test_battery_rint.py`` checks it).
+the same numbers within the array solver's tolerance (``tests/battery/test_battery_rint.py`` checks it).
 
 Interpolation is ``numpy.interp``'s: linear between table points, clamped at the ends; the search
 starts from the previous interval's table segment. Variants (rows) are independent and solved one
@@ -35,6 +35,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+
+from qsim.strategies.names import POWER_FOLLOWER, THERMOSTAT
 
 
 @numba.njit(cache=True, nogil=True)
@@ -235,7 +237,7 @@ def solve(power_w, dt_s, soc_start, rows, table, tol=1e-10):
     return ocv, r, cur, soc, infeasible.reshape(shape)
 
 
-RULES = {"thermostat": 1, "power_follower": 2}
+RULES = {THERMOSTAT: 1, POWER_FOLLOWER: 2}  # the controller codes of soc_path
 
 
 def hysteresis(bus_w, dt_s, soc_start, rows, table, rule, *, level_w, soc_low, soc_high, discharge_max_w,
@@ -301,7 +303,7 @@ def _warm() -> None:
     tab = tables(np.array([0.0, 1.0]), np.array([3.0, 4.0]), np.array([0.0, 1.0, 2.0, 3.0]), np.full(4, 0.01))
     rows = row_params(3600.0, 1.0, 1.0, 1.0)
     solve(one, np.ones(1), 0.5, rows, tab)
-    hysteresis(one, np.ones(1), 0.5, rows, tab, "thermostat", level_w=1.0, soc_low=0.4, soc_high=0.6,
+    hysteresis(one, np.ones(1), 0.5, rows, tab, THERMOSTAT, level_w=1.0, soc_low=0.4, soc_high=0.6,
                discharge_max_w=1e3, charge_max_w=1e3, genset_min_w=0.0, genset_max_w=2.0, min_on_s=0.0,
                min_off_s=0.0)
 

@@ -40,7 +40,8 @@ from qsim.core.errors import OptionError
 from qsim.core.feasibility import limits_bev
 from qsim.stages.genset import genset_flow
 from qsim.kernels import choice as kernels
-from qsim.strategies.registry import RULE_BASED, Problem, check_name
+from qsim.strategies.problem import Problem
+from qsim.strategies.registry import RULE_BASED, check_name
 from qsim.strategies.registry import run as run_strategy
 from qsim.io.vehicle import Vehicle
 

@@ -42,7 +42,7 @@ binds (the bundled 40 kW generator near 3900 rpm): a real constraint, kept.
 Engine state: ``on`` per interval; a start is an interval that is on after one that is off (the
 cycle starts with the engine off). An optional fuel penalty per start (``start_fuel_g``) is burnt in
 the start interval (it is fuel not turned into work: it goes to the ``engine`` line). Minimum on and
-off times are enforced by the strategies (:func:`qsim.strategies.registry.enforce_min_times`, and in the DP
+off times are enforced by the strategies (:func:`qsim.strategies.problem.enforce_min_times`, and in the DP
 state space).
 """
 

@@ -7,11 +7,11 @@ initial SOC on a node), backwards in time, vectorised over the grid and the cont
     J_t(m, s) = min over controls u allowed in engine mode m of
                  P_fuel(u)·Δt_t + [start]·m_start·LHV + J_{t+1}(m'(m, u), s'(s, u)) + penalties
 
-Controls: engine off, or on at one of :meth:`qsim.strategies.registry.Problem.levels_w` (the genset minimum to
+Controls: engine off, or on at one of :meth:`qsim.strategies.problem.Problem.levels_w` (the genset minimum to
 maximum power plus the best-efficiency point). ``s'`` is one interval of the Rint pack from ``s``
-(:func:`qsim.strategies.registry.battery_step`); ``J_{t+1}`` is interpolated linearly between grid nodes.
+(:func:`qsim.strategies.problem.battery_step`); ``J_{t+1}`` is interpolated linearly between grid nodes.
 Battery powers beyond the pack's limits cost ``BIG`` plus ``BIG`` per kW of excess
-(:func:`qsim.strategies.registry.infeasible_penalty_w`) and SOCs leaving the grid ``BIG`` per cell: where
+(:func:`qsim.strategies.problem.infeasible_penalty_w`) and SOCs leaving the grid ``BIG`` per cell: where
 nothing is feasible the control closest to feasible is taken (the genset at full power) and the
 chain flags the unserved power. The end constraint is an exact
 penalty: ``K`` is 3 times the fuel value of stored energy (:func:`qsim.strategies.cs_correction.cs_factor`,
@@ -39,7 +39,7 @@ Error from the grid: the value function is interpolated linearly between nodes `
 while at low load the SOC moves a fraction of a cell per interval, so the interpolation error
 diffuses along the cycle and shrinks only slowly with the grid. Measured on the bundled vehicle: the
 500-node optimum is 0.01–0.02 % above the 2000-node one on UDDS, HWFET and US06, 0.07 % on NYCC
-(tests/test_strategies.py states the tolerance it implies).
+(tests/strategies/test_strategies.py states the tolerance it implies).
 """
 
 from __future__ import annotations
@@ -49,9 +49,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.strategies.cs_correction import cs_factor
 from qsim.core.errors import OptionError
-from qsim.strategies.registry import BIG_W, Decision, Problem, battery_step, infeasible_penalty_w
+from qsim.strategies.cs_correction import cs_factor
+from qsim.strategies.problem import BIG_W, Decision, Problem, battery_step, infeasible_penalty_w
 
 F64 = NDArray[np.float64]
 

@@ -1,7 +1,7 @@
 """Equivalent consumption minimisation strategy (ECMS) for a series hybrid.
 
 At every interval the genset output ``u`` — off, or one of the levels of
-:meth:`qsim.strategies.registry.Problem.levels_w` — that minimises the equivalent power
+:meth:`qsim.strategies.problem.Problem.levels_w` — that minimises the equivalent power
 
     H(u) = P_fuel(u) + s·P_stored(P_bus - u)
 
@@ -18,7 +18,7 @@ vary little inside a charge-sustaining window: the battery terms are evaluated a
 all intervals at once, so one evaluation is a few ``(T × levels)`` array operations and there is no
 time loop. The equivalence factor ``s`` is found so that the cycle ends charge-sustaining:
 ``g(s) = SOC_end(s) - SOC_init = 0``, with ``SOC_end`` from the chain's own battery
-(:func:`qsim.strategies.registry.soc_path`); ``g`` rises with ``s`` (dearer battery energy → more charging),
+(:func:`qsim.strategies.problem.soc_path`); ``g`` rises with ``s`` (dearer battery energy → more charging),
 the root is bracketed from ``s₀ = 1/(η_genset,best·η_c)`` and refined by the Illinois variant of
 regula falsi. ``g`` is a step function (discrete levels), so the search stops at ``|g| ≤ tol`` or
 where the bracket has closed, and the residual is reported. ``equivalence_factor`` fixes ``s``.
@@ -29,7 +29,7 @@ SOC: :func:`_penalised_run` is a loop over time steps (state: SOC, engine timers
 vectorised over the levels; slower, and reported separately in the benchmark.
 
 Minimum on/off times: without the penalty the wanted on/off sequence (``H_on < H_off``) is passed
-through :func:`qsim.strategies.registry.enforce_min_times`; a forced-on interval runs at its best on-level.
+through :func:`qsim.strategies.problem.enforce_min_times`; a forced-on interval runs at its best on-level.
 Start fuel is not in the instantaneous cost (it has no memory); it is counted in the result.
 """
 
@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.strategies.registry import Decision, Problem, battery_step, enforce_min_times, infeasible_penalty_w, soc_path
+from qsim.strategies.problem import Decision, Problem, battery_step, enforce_min_times, infeasible_penalty_w, soc_path
 
 F64 = NDArray[np.float64]
 
@@ -47,8 +47,8 @@ def _tables(prob: Problem):
     """Per interval and level, at ``soc_target``: the s-independent part of H and the stored power
     when on, (T, levels) in float32 (decisions only compare them); the SOC drop when on (T, levels);
     the same three for the engine off, (T,). Infeasible battery powers carry
-    :func:`qsim.strategies.registry.infeasible_penalty_w`. (The Rint
-    relations of :func:`qsim.strategies.registry.battery_step` at one SOC, written in place: the tables are
+    :func:`qsim.strategies.problem.infeasible_penalty_w`. (The Rint
+    relations of :func:`qsim.strategies.problem.battery_step` at one SOC, written in place: the tables are
     the largest arrays of a run.)"""
     lv = prob.levels_w()
     fuel = prob.genset.line.fuel_power(lv)

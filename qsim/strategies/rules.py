@@ -10,15 +10,15 @@ start of an interval is below ``soc_low`` and lowered when it is above ``soc_hig
   lowest power at which the genset reaches 90 % of its best efficiency) or the flag is up, and is
   off below (the battery then serves the bus alone). The flag is the SOC feedback.
 
-In both, while running the genset output is held inside :func:`qsim.strategies.registry.power_bounds` (the
+In both, while running the genset output is held inside :func:`qsim.strategies.problem.power_bounds` (the
 battery's charge and discharge power limits), and the engine is also on wherever the bus demand
 exceeds the battery's discharge limit (the battery alone cannot serve it); the genset's minimum on
-and off times apply (:func:`qsim.strategies.registry.enforce_min_times`).
+and off times apply (:func:`qsim.strategies.problem.enforce_min_times`).
 
 The sequential part is :func:`_hysteresis_run`, a loop over the flag's switching events rather
 than over time steps: from the current interval it evaluates the rest of the cycle (in chunks of
 ``CHUNK`` intervals) with the flag held, computes that SOC trajectory with the chain's own battery
-(:func:`qsim.strategies.registry.soc_tracks`, continued from the previous piece's state), finds the first threshold crossing with an array search, keeps
+(:func:`qsim.strategies.problem.soc_tracks`, continued from the previous piece's state), finds the first threshold crossing with an array search, keeps
 the intervals up to it and flips the flag there. So the SOC the flag reacts to is exactly the SOC the
 chain reports afterwards.
 
@@ -37,7 +37,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.kernels import choice as kernels
-from qsim.strategies.registry import Decision, Problem, enforce_min_times, power_bounds, soc_tracks
+from qsim.strategies.names import POWER_FOLLOWER, THERMOSTAT
+from qsim.strategies.problem import Decision, Problem, enforce_min_times, power_bounds, soc_tracks
 
 F64 = NDArray[np.float64]
 CHUNK = 1024  # intervals evaluated per look-ahead while searching for the next switching event
@@ -59,7 +60,7 @@ def thermostat(prob: Problem) -> Decision:
         p = np.minimum(np.maximum(p_set, lo), hi)
         return p, forced | flag
 
-    p, on, events, path = _hysteresis(prob, "thermostat", c.soc_low, c.soc_high, p_set, plan)
+    p, on, events, path = _hysteresis(prob, THERMOSTAT, c.soc_low, c.soc_high, p_set, plan)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
                     info={"genset_set_power_w": p_set, "flag_events": events, "battery_path": path})
 
@@ -90,7 +91,7 @@ def power_follower(prob: Problem) -> Decision:
         want = (request >= p_on) | flag | (b > prob.discharge_max_w)
         return p, want
 
-    p, on, events, path = _hysteresis(prob, "power_follower", c.soc_low, c.soc_high, p_chg, plan, p_on)
+    p, on, events, path = _hysteresis(prob, POWER_FOLLOWER, c.soc_low, c.soc_high, p_chg, plan, p_on)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
                     info={"on_power_w": p_on, "charge_power_w": p_chg, "flag_events": events, "battery_path": path})
 
@@ -107,7 +108,7 @@ def _hysteresis(prob: Problem, rule: str, soc_low: float, soc_high: float, level
     """(genset power, engine on, flag events, the pack's solution or None): compiled in one pass
     with the pack's SOC when :func:`compiled`, else by the event loop :func:`_hysteresis_run`. Both implement the same rule
     (``plan`` and ``level_w``/``on_power_w`` describe it twice: as array code and as the
-    kernel's parameters); ``tests/test_series_compiled.py`` checks that they decide alike."""
+    kernel's parameters); ``tests/powertrains/test_series_compiled.py`` checks that they decide alike."""
     if not compiled(prob):
         return (*_hysteresis_run(prob, soc_low, soc_high, plan), None)
     g, b = prob.genset, prob.battery

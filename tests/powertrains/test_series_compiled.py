@@ -204,7 +204,7 @@ def test_soc_pieces_join_into_the_whole_trajectory_through_undeliverable_interva
     its pieces give exactly the whole-trace SOC of the chain's battery even where the demand
     exceeds what the pack can deliver (there the two tracks part)."""
     from qsim.battery.rint import rint
-    from qsim.strategies.registry import soc_tracks
+    from qsim.strategies.problem import soc_tracks
 
     bat = replace(veh.battery, cells_parallel=1.0, capacity_ah=0.5)
     rng = np.random.default_rng(3)

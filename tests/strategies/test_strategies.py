@@ -1,4 +1,4 @@
-"""Supervisory strategies (qsim.strategies.registry, strategy_rules, ecms, dp): optimality ordering, charge
+"""Supervisory strategies (qsim.strategies.registry, rules, ecms, dp): optimality ordering, charge
 sustenance, hysteresis, minimum on/off times, engine-state DP, the initial-SOC iteration."""
 
 from __future__ import annotations
@@ -9,10 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import qsim
-from qsim.strategies.registry import enforce_min_times
+from qsim.strategies.names import NAMES, RULE_BASED
+from qsim.strategies.problem import enforce_min_times
 
 CYCLES = ("udds", "hwfet", "us06")
-RULES = ("thermostat", "power_follower")
+RULES = RULE_BASED
 
 # DP versus the others, on corrected fuel at (near) equal ΔSOC. The DP optimum is exact only for its
 # discretised problem; the tolerance is its grid error (measured on the bundled vehicle): with 500 SOC
@@ -37,7 +38,7 @@ def veh():
 def runs(veh):
     out = {}
     for cyc in CYCLES:
-        for s in ("thermostat", "power_follower", "ecms", "dp"):
+        for s in NAMES:
             out[cyc, s] = qsim.simulate(veh, cyc, strategy=s)
     return out
 
@@ -62,7 +63,7 @@ def test_ecms_beats_the_rule_strategies(runs, cycle):
 @pytest.mark.parametrize("cycle", CYCLES)
 def test_charge_sustaining_or_corrected(runs, veh, cycle):
     tol = veh.control.cs_tolerance_soc
-    for s in ("thermostat", "power_follower", "ecms", "dp"):
+    for s in NAMES:
         r = runs[cycle, s].summary()
         assert abs(r["delta_soc"]) <= tol and r["charge_sustaining"]
         assert r["soc_iterated"] == (s in RULES)
@@ -75,7 +76,7 @@ def test_charge_sustaining_or_corrected(runs, veh, cycle):
 
 @pytest.mark.parametrize("cycle", CYCLES)
 def test_audit_closes(runs, cycle):
-    for s in ("thermostat", "power_follower", "ecms", "dp"):
+    for s in NAMES:
         r = runs[cycle, s].summary()
         assert abs(r["balance_residual_j"]) <= 1e-9 * r["throughput_j"], s
 
