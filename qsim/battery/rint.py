@@ -6,7 +6,7 @@ sign of the current), ``Q = n_p·C_cell``.
 
 Terminal power ``P = V·I`` with ``V = OCV - R·I`` gives the current by the exact Rint quadratic
 ``R·I² - OCV·I + P = 0``, root ``I = 2P / (OCV + √(OCV² - 4RP))`` (the stable form of the smaller
-root). Powers above ``OCV²/4R`` cannot be delivered at all; the current is then held at ``OCV/2R``
+root, :func:`qsim.battery.current.rint_current_a`). Powers above ``OCV²/4R`` cannot be delivered at all; the current is then held at ``OCV/2R``
 and the shortfall is reported as ``unserved``.
 
 Charge bookkeeping per interval: ``ΔQ = I·Δt`` on discharge, ``η_c·I·Δt`` on charge (Coulombic
@@ -43,8 +43,9 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels import choice as kernels
+from qsim.battery.current import rint_current_a
 from qsim.core.feasibility import exceeds
+from qsim.kernels import choice as kernels
 
 F64 = NDArray[np.float64]
 #: Passes the array solver may take. A car pack converges in 5–6; a pack small for its demand
@@ -163,14 +164,13 @@ class BatteryFlow:
 
 def quadratic_current_a(e_v: F64, r_ohm: F64, power_w: F64) -> tuple[F64, NDArray[np.bool_]]:
     """Current that delivers ``power_w`` from a source ``e_v`` behind ``r_ohm``: the root of
-    ``e·I − r·I² = P`` nearest zero, in the cancellation-free form ``2P / (e + √(e² − 4rP))``.
+    ``e·I − r·I² = P`` nearest zero (:func:`qsim.battery.current.rint_current_a`).
 
     Where no current delivers ``P`` (``e² < 4rP``) the current of maximum power ``e / 2r`` is
     returned and the interval is marked infeasible.
     """
-    disc = e_v * e_v - 4.0 * r_ohm * power_w
+    current, disc = rint_current_a(e_v, r_ohm, power_w)
     infeasible = disc < 0.0
-    current = 2.0 * power_w / (e_v + np.sqrt(np.maximum(disc, 0.0)))
     return np.where(infeasible, e_v / (2.0 * r_ohm), current), infeasible
 
 
@@ -279,8 +279,6 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
         ocv_tab, r_tab = p._pack_tables
     shift = np.where(charging, 2.0, 0.0)  # the charge branch of the resistance table sits at SOC + 2
     c = eff * dt_s / q  # SOC change per ampere over each interval
-    two_p = 2.0 * power_w
-    four_p = 4.0 * power_w
     soc_mid = None  # the first pass: every interval at its row's start SOC
     current = None
     moved = None  # the largest change of each row in the previous pass
@@ -300,8 +298,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
         if per_row:
             ocv = ns * ocv
             r = kr * r
-        disc = ocv * ocv - r * four_p
-        new = two_p / (ocv + np.sqrt(np.maximum(disc, 0.0)))
+        new, disc = rint_current_a(ocv, r, power_w)
         dsoc = new * c
         soc_end = soc_start - np.add.accumulate(dsoc, axis=-1)  # (np.cumsum's numbers, without its wrapper)
         soc_mid = soc_end + 0.5 * dsoc

@@ -36,7 +36,16 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from qsim.battery.current import rint_current_a
 from qsim.strategies.names import POWER_FOLLOWER, THERMOSTAT
+
+# The Rint current of the array solvers, compiled from the same Python function (so the same IEEE
+# operations in the same order). numpy's error model: a row's first guess, from no pack yet (OCV and
+# R 0), divides by zero and is discarded, instead of raising. numba's cache of ``soc_path`` holds
+# its own copy of the function and is keyed on this file only: after an edit of
+# qsim/battery/current.py clear the kernels' cache (``__pycache__/rint.*.nb*``);
+# tests/kernels/test_rint_current_kernel.py fails on a stale one.
+_rint_current_a = numba.njit(cache=True, nogil=True, error_model="numpy")(rint_current_a)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -130,10 +139,8 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
             shift = 2.0 if charging else 0.0
             # first guess: the previous interval's OCV and resistance at this power (the SOC moves
             # little in one interval), else the current its terminal voltage would give
-            disc0 = o_prev * o_prev - 4.0 * r_prev * p
-            if disc0 > 0.0:
-                cur = 2.0 * p / (o_prev + np.sqrt(disc0))
-            else:
+            cur, disc0 = _rint_current_a(o_prev, r_prev, p)
+            if not disc0 > 0.0:
                 cur = p / v_prev if v_prev > 0.0 else 0.0
             d_old = -1.0  # no change measured yet
             o = 0.0
@@ -145,9 +152,7 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                 o *= kv
                 r, ar = _interp(sm + shift, xr, r_t, r_s, ar)
                 r *= kr
-                disc = o * o - 4.0 * r * p
-                root = np.sqrt(disc) if disc > 0.0 else 0.0
-                new = 2.0 * p / (o + root)
+                new, disc = _rint_current_a(o, r, p)
                 d = abs(new - cur)
                 cur = new
                 if d * d <= tol * (1.0 + abs(new)) * d_old or d == 0.0:
@@ -157,7 +162,7 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                     # tables' slopes, |∂I/∂I₀| ≤ ½c·|I|·(|OCV'| + |I|·|R'|)/√(OCV² − 4RP) (the Rint
                     # quadratic differentiated; the slope of the located segment, which at a clamped
                     # end overstates it), and stop if the error it implies is already below tol
-                    grow = 0.5 * c * abs(new) * (abs(ocv_s[a]) * kv + abs(new) * abs(r_s[ar]) * kr) / root
+                    grow = 0.5 * c * abs(new) * (abs(ocv_s[a]) * kv + abs(new) * abs(r_s[ar]) * kr) / np.sqrt(disc)
                     if grow * d <= tol * (1.0 + abs(new)):
                         break
                 d_old = d

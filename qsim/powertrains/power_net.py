@@ -14,7 +14,7 @@ map's first power point the loss is interpolated linearly. The output is limited
 ``P_shaft = P_el + P_loss``; ``alternator`` is its own audit line (the loss).
 
 **LV battery** (12 V or 42 V, Rint): ``V_oc(SOC)`` linear between ``ocv_empty_v`` and ``ocv_full_v``,
-constant ``R``; for a terminal power ``P`` (discharge positive) ``I = (V_oc − √(V_oc² − 4RP))/(2R)``,
+constant ``R``; for a terminal power ``P`` (discharge positive) ``I = 2P/(V_oc + √(V_oc² − 4RP))``,
 released chemical power ``V_oc·I``, loss ``I²R``, ``SOC ← SOC − I·Δt/Q``. A demand beyond
 ``V_oc²/(4R)`` is cut there and the rest is unserved. Audit lines ``lv_battery_internal`` (I²R) and
 ``lv_battery_charge`` (``−V_oc·I``: the stored energy's increase, negative when the battery is
@@ -58,6 +58,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.battery.current import rint_current_a
 from qsim.stages import accessories as acc_stage
 from qsim.stages import auxiliaries as aux_stage
 from qsim.core.errors import MapError, QsimError, VehicleError
@@ -206,7 +207,7 @@ def _step(b: LvBatteryParams, soc, p_term, dt):
     r = b.resistance_ohm
     p_max = v * v / (4.0 * r)
     p = np.minimum(p_term, p_max)
-    i = (v - np.sqrt(np.maximum(v * v - 4.0 * r * p, 0.0))) / (2.0 * r)
+    i, _ = rint_current_a(v, r, p)
     return p, v * i, i * i * r, p_term - p, soc - i * dt / (b.capacity_ah * 3600.0)
 
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from qsim.battery.current import rint_current_a
 from qsim.battery.rint import RintParams
 from qsim.stages.genset import OperatingLine
 
@@ -47,7 +48,7 @@ def cs_factors(battery: RintParams, line: OperatingLine, soc_target, charge_max_
     p = -np.abs(np.minimum(line.best_power_w, charge_max_w)) * np.ones((n, 1))
     ocv = battery.ocv_v(soc)
     r = battery.resistance_ohm(soc, np.ones((n, 1), dtype=bool))
-    cur = 2.0 * p / (ocv + np.sqrt(ocv * ocv - 4.0 * r * p))
+    cur, _ = rint_current_a(ocv, r, p)  # charging: always deliverable
     eta_c = battery.eta_c * np.ones((n, 1))
     eff = np.where(p == 0.0, eta_c, eta_c * ocv * np.divide(cur, p, out=np.zeros_like(p), where=p != 0.0))
     return (1.0 / (line.best_efficiency * eff)).reshape(n)

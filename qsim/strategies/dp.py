@@ -49,6 +49,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.battery.current import rint_current_a
 from qsim.core.errors import OptionError
 from qsim.strategies.cs_correction import cs_factor
 from qsim.strategies.problem import BIG_W, Decision, Problem, battery_step, infeasible_penalty_w
@@ -121,10 +122,10 @@ class _GridModel:
         self.ds = float(grid[1] - grid[0])
         ocv = bat.ocv_v(grid)
         self.ocv = ocv[:, None]
-        self.ocv2 = self.ocv * self.ocv
         r_d = bat.resistance_ohm(grid, np.zeros(grid.size, dtype=bool))
         r_c = bat.resistance_ohm(grid, np.ones(grid.size, dtype=bool))
-        self.r_d4, self.r_c4 = 4.0 * r_d[:, None], 4.0 * r_c[:, None]
+        self.r_d, self.r_c = r_d[:, None], r_c[:, None]
+        self.i_short = self.ocv / (2.0 * self.r_d)  # the current of maximum power, OCV/2R
         self.p_cap = float(np.min(ocv * ocv / (4.0 * r_d)))  # deliverable everywhere below this power
         self.scale = 1.0 / (bat.capacity_c * self.ds)  # SOC cells per coulomb
         self.eta_c = bat.eta_c
@@ -132,7 +133,7 @@ class _GridModel:
         self.pad = int(math.ceil(i_max * float(np.max(prob.dt_s)) * self.scale)) + 2
         self.node = (np.arange(grid.size, dtype=float) + self.pad)[:, None]
         self.top = self.n + 2 * self.pad - 1 - 1e-9
-        self._buf: dict[int, F64] = {}
+        self._r: dict[tuple[int, int], F64] = {}
 
     def padded(self, j: F64) -> tuple[F64, F64]:
         """(values, forward differences) of ``j`` on the padded grid."""
@@ -144,22 +145,15 @@ class _GridModel:
         """``J_{t+1}(s'(s, P))`` (+ penalties) for every node × power, shape (N, U). The powers must
         be sorted in decreasing order (discharging columns first)."""
         u = power_w.size
-        buf = self._buf.get(u)
-        if buf is None:
-            buf = self._buf[u] = np.empty((self.n, u))
         k = int(np.count_nonzero(power_w >= 0.0))
-        np.multiply(self.r_d4, power_w[None, :k], out=buf[:, :k])
-        np.multiply(self.r_c4, power_w[None, k:], out=buf[:, k:])
-        np.subtract(self.ocv2, buf, out=buf)  # OCV² - 4RP
+        r = self._r.get((k, u))
+        if r is None:  # discharge resistance in the first k columns, charge resistance after
+            r = self._r[k, u] = np.where(np.arange(u) < k, self.r_d, self.r_c)
+        buf, disc = rint_current_a(self.ocv, r, power_w[None, :])
         risky = power_w[0] > self.p_cap
-        if risky:
-            short = buf < 0.0
-            np.maximum(buf, 0.0, out=buf)
-        np.sqrt(buf, out=buf)
-        buf += self.ocv
-        np.divide(2.0 * power_w[None, :], buf, out=buf)  # current
         if risky:  # beyond OCV²/4R the pack delivers what it can, OCV/2R (as the chain's battery)
-            np.copyto(buf, np.broadcast_to(2.0 * self.ocv / self.r_d4, buf.shape), where=short)
+            short = disc < 0.0
+            np.copyto(buf, np.broadcast_to(self.i_short, buf.shape), where=short)
         a = np.where(power_w < 0.0, self.eta_c, 1.0) * (dt * self.scale)
         buf *= a[None, :]
         np.subtract(self.node, buf, out=buf)  # next position on the padded grid

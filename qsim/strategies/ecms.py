@@ -38,6 +38,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.battery.current import rint_current_a
 from qsim.strategies.problem import Decision, Problem, battery_step, enforce_min_times, infeasible_penalty_w, soc_path
 
 F64 = NDArray[np.float64]
@@ -47,9 +48,8 @@ def _tables(prob: Problem):
     """Per interval and level, at ``soc_target``: the s-independent part of H and the stored power
     when on, (T, levels) in float32 (decisions only compare them); the SOC drop when on (T, levels);
     the same three for the engine off, (T,). Infeasible battery powers carry
-    :func:`qsim.strategies.problem.infeasible_penalty_w`. (The Rint
-    relations of :func:`qsim.strategies.problem.battery_step` at one SOC, written in place: the tables are
-    the largest arrays of a run.)"""
+    :func:`qsim.strategies.problem.infeasible_penalty_w`. (The Rint relations of
+    :func:`qsim.strategies.problem.battery_step` at one SOC, without its per-interval SOC.)"""
     lv = prob.levels_w()
     fuel = prob.genset.line.fuel_power(lv)
     bus = prob.bus_power_w
@@ -59,27 +59,18 @@ def _tables(prob: Problem):
     r_d, r_c = float(bat.resistance_ohm(soc, False)), float(bat.resistance_ohm(soc, True))
     p_dis, p_chg = prob.discharge_max_w, prob.charge_max_w
 
-    def battery(p, dt):
+    def battery(p):
         chg = p < 0.0
-        w = np.multiply(chg, 4.0 * (r_c - r_d))  # 4R, by the sign of the power
-        w += 4.0 * r_d
-        w *= p
-        np.subtract(ocv * ocv, w, out=w)  # OCV² - 4RP
+        cur, disc = rint_current_a(ocv, np.where(chg, r_c, r_d), p)
         ok = None
-        if p.max() > p_dis or p.min() < -p_chg or w.min() < 0.0:
-            ok = (p <= p_dis) & (p >= -p_chg) & (w >= 0.0)
-            np.maximum(w, 0.0, out=w)
-        np.sqrt(w, out=w)
-        w += ocv
-        np.divide(p, w, out=w)
-        eta = np.multiply(chg, 2.0 * (bat.eta_c - 1.0))
-        eta += 2.0
-        w *= eta  # η·I: the charge into or out of the store
-        return w, ok
+        if p.max() > p_dis or p.min() < -p_chg or disc.min() < 0.0:
+            ok = (p <= p_dis) & (p >= -p_chg) & (disc >= 0.0)
+        cur *= np.where(chg, bat.eta_c, 1.0)  # η·I: the charge into or out of the store
+        return cur, ok
 
     p_on = np.subtract.outer(bus, lv)
-    cur_on, ok_on = battery(p_on, prob.dt_s[:, None])
-    cur_off, ok_off = battery(bus.copy(), prob.dt_s)
+    cur_on, ok_on = battery(p_on)
+    cur_off, ok_off = battery(bus)
     st_on = np.multiply(cur_on, ocv, dtype=np.float32)
     drop_on = cur_on
     drop_on *= (prob.dt_s / bat.capacity_c)[:, None]

@@ -16,7 +16,8 @@ module, so that another battery model plugs in here:
   :func:`qsim.core.chain.battery_flow` itself);
 * :func:`battery_step` — one interval from a given SOC for many candidate powers at once (ECMS, DP):
   the Rint relations at the interval's starting SOC, the current
-  ``I = 2P/(OCV + √(OCV² - 4RP))``, ``ΔSOC = -η·I·Δt/Q`` (``η = η_c`` while charging), and the stored-energy release ``OCV·η·I``.
+  ``I = 2P/(OCV + √(OCV² - 4RP))`` (:func:`qsim.battery.current.rint_current_a`),
+  ``ΔSOC = -η·I·Δt/Q`` (``η = η_c`` while charging), and the stored-energy release ``OCV·η·I``.
   With an ``rc``/``kibam`` plant this Rint view of the same pack is the strategies' control model.
 
 :func:`enforce_min_times` applies the genset's minimum on and off times to a wanted on/off sequence
@@ -31,6 +32,7 @@ from typing import Any, Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.battery.current import rint_current_a
 from qsim.battery.rint import RintParams, rint_soc, rint_soc_tracks
 from qsim.stages.genset import GensetParams
 
@@ -126,9 +128,8 @@ def battery_step(p: RintParams, soc: F64 | float, power_w: F64, dt_s: F64 | floa
         r = np.where(charging, p.resistance_ohm(soc, True), p.resistance_ohm(soc, False))
     else:
         r = p.resistance_ohm(soc, charging)
-    disc = ocv * ocv - 4.0 * r * power_w
+    cur, disc = rint_current_a(ocv, r, power_w)
     ok = (disc >= 0.0) & (power_w <= discharge_max_w) & (-power_w <= charge_max_w)
-    cur = 2.0 * power_w / (ocv + np.sqrt(np.maximum(disc, 0.0)))
     if not ok.all():
         cur = np.where(disc >= 0.0, cur, ocv / (2.0 * r))
     eta = np.where(charging, p.eta_c, 1.0)
