@@ -19,7 +19,6 @@ import functools
 import json
 import math
 import sys
-from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 import click
@@ -83,27 +82,3 @@ def reports_errors(interrupted: str = "interrupted"):
         return wrapper
 
     return deco
-
-
-class LazyChoice(click.Choice):
-    """A :class:`click.Choice` whose names a function returns when they are first needed.
-
-    The function runs only when the option is given or help is shown, so that offering the strategy
-    registry's names (:func:`strategy_names`) does not load the registry, and the engine stages
-    behind it, into every ``qsim run``.
-    """
-
-    def __init__(self, names: Callable[[], Sequence[str]]) -> None:  # no super().__init__: it reads the names
-        self._names = names
-        self.case_sensitive = True
-
-    @property
-    def choices(self) -> tuple[str, ...]:
-        return tuple(self._names())
-
-
-def strategy_names() -> tuple[str, ...]:
-    """The series-hybrid supervisory strategies, as the registry names them."""
-    from qsim.strategies.registry import NAMES
-
-    return NAMES

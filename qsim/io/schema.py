@@ -14,6 +14,8 @@ from qsim.io.schema_aux import Auxiliaries
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 from qsim.powertrains import registry
 
+from qsim.strategies.names import NAMES, THERMOSTAT
+
 SCHEMA_VERSION = 1
 
 
@@ -367,7 +369,7 @@ class DpControl(Strict):
 class Control(Strict):
     """Supervisory control of a series hybrid (see qsim.strategies.registry)."""
 
-    strategy: Literal["thermostat", "power_follower", "ecms", "dp"] = "thermostat"
+    strategy: Literal[NAMES] = THERMOSTAT  # (Literal of a tuple: each name one choice)
     soc_target: Frac | None = Field(None, description="SOC the strategies sustain; default: battery.soc_init")
     soc_iteration: bool = Field(False, description="rule strategies: iterate the initial SOC until the cycle "
                                 "ends where it started")

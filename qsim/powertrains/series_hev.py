@@ -43,8 +43,9 @@ from qsim.core.feasibility import limits_bev
 from qsim.stages.genset import genset_flow
 from qsim.kernels import choice as kernels
 from qsim.kernels.choice import AUTO_MIN_INTERVALS_SERIES
-from qsim.strategies.registry import NAMES as STRATEGY_NAMES
-from qsim.strategies.registry import RULE_BASED, Problem, check_name
+from qsim.strategies.names import NAMES as STRATEGY_NAMES
+from qsim.strategies.problem import Problem
+from qsim.strategies.registry import RULE_BASED, check_name
 from qsim.strategies.registry import run as run_strategy
 from qsim.core.vehicle import Vehicle
 

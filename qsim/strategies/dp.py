@@ -7,11 +7,11 @@ initial SOC on a node), backwards in time, vectorised over the grid and the cont
     J_t(m, s) = min over controls u allowed in engine mode m of
                  P_fuel(u)·Δt_t + [start]·m_start·LHV + J_{t+1}(m'(m, u), s'(s, u)) + penalties
 
-Controls: engine off, or on at one of :meth:`qsim.strategies.registry.Problem.levels_w` (the genset minimum to
+Controls: engine off, or on at one of :meth:`qsim.strategies.problem.Problem.levels_w` (the genset minimum to
 maximum power plus the best-efficiency point). ``s'`` is one interval of the Rint pack from ``s``
-(:func:`qsim.strategies.registry.battery_step`); ``J_{t+1}`` is interpolated linearly between grid nodes.
+(:func:`qsim.strategies.problem.battery_step`); ``J_{t+1}`` is interpolated linearly between grid nodes.
 Battery powers beyond the pack's limits cost ``BIG`` plus ``BIG`` per kW of excess
-(:func:`qsim.strategies.registry.infeasible_penalty_w`) and SOCs leaving the grid ``BIG`` per cell: where
+(:func:`qsim.strategies.problem.infeasible_penalty_w`) and SOCs leaving the grid ``BIG`` per cell: where
 nothing is feasible the control closest to feasible is taken (the genset at full power) and the
 chain flags the unserved power. The end constraint is an exact
 penalty: ``K`` is 3 times the fuel value of stored energy (:func:`qsim.strategies.cs_correction.cs_factor`,
@@ -39,7 +39,7 @@ Error from the grid: the value function is interpolated linearly between nodes `
 while at low load the SOC moves a fraction of a cell per interval, so the interpolation error
 diffuses along the cycle and shrinks only slowly with the grid. Measured on the bundled vehicle: the
 500-node optimum is 0.01–0.02 % above the 2000-node one on UDDS, HWFET and US06, 0.07 % on NYCC
-(tests/test_strategies.py states the tolerance it implies).
+(tests/strategies/test_strategies.py states the tolerance it implies).
 """
 
 from __future__ import annotations
@@ -49,9 +49,10 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.strategies.cs_correction import cs_factor
+from qsim.battery.current import rint_current_a
 from qsim.core.errors import OptionError
-from qsim.strategies.registry import BIG_W, Decision, Problem, battery_step, infeasible_penalty_w
+from qsim.strategies.cs_correction import cs_factor
+from qsim.strategies.problem import BIG_W, Decision, Problem, battery_step, infeasible_penalty_w
 
 F64 = NDArray[np.float64]
 
@@ -121,10 +122,10 @@ class _GridModel:
         self.ds = float(grid[1] - grid[0])
         ocv = bat.ocv_v(grid)
         self.ocv = ocv[:, None]
-        self.ocv2 = self.ocv * self.ocv
         r_d = bat.resistance_ohm(grid, np.zeros(grid.size, dtype=bool))
         r_c = bat.resistance_ohm(grid, np.ones(grid.size, dtype=bool))
-        self.r_d4, self.r_c4 = 4.0 * r_d[:, None], 4.0 * r_c[:, None]
+        self.r_d, self.r_c = r_d[:, None], r_c[:, None]
+        self.i_short = self.ocv / (2.0 * self.r_d)  # the current of maximum power, OCV/2R
         self.p_cap = float(np.min(ocv * ocv / (4.0 * r_d)))  # deliverable everywhere below this power
         self.scale = 1.0 / (bat.capacity_c * self.ds)  # SOC cells per coulomb
         self.eta_c = bat.eta_c
@@ -132,7 +133,7 @@ class _GridModel:
         self.pad = int(math.ceil(i_max * float(np.max(prob.dt_s)) * self.scale)) + 2
         self.node = (np.arange(grid.size, dtype=float) + self.pad)[:, None]
         self.top = self.n + 2 * self.pad - 1 - 1e-9
-        self._buf: dict[int, F64] = {}
+        self._r: dict[tuple[int, int], F64] = {}
 
     def padded(self, j: F64) -> tuple[F64, F64]:
         """(values, forward differences) of ``j`` on the padded grid."""
@@ -144,22 +145,15 @@ class _GridModel:
         """``J_{t+1}(s'(s, P))`` (+ penalties) for every node × power, shape (N, U). The powers must
         be sorted in decreasing order (discharging columns first)."""
         u = power_w.size
-        buf = self._buf.get(u)
-        if buf is None:
-            buf = self._buf[u] = np.empty((self.n, u))
         k = int(np.count_nonzero(power_w >= 0.0))
-        np.multiply(self.r_d4, power_w[None, :k], out=buf[:, :k])
-        np.multiply(self.r_c4, power_w[None, k:], out=buf[:, k:])
-        np.subtract(self.ocv2, buf, out=buf)  # OCV² - 4RP
+        r = self._r.get((k, u))
+        if r is None:  # discharge resistance in the first k columns, charge resistance after
+            r = self._r[k, u] = np.where(np.arange(u) < k, self.r_d, self.r_c)
+        buf, disc = rint_current_a(self.ocv, r, power_w[None, :])
         risky = power_w[0] > self.p_cap
-        if risky:
-            short = buf < 0.0
-            np.maximum(buf, 0.0, out=buf)
-        np.sqrt(buf, out=buf)
-        buf += self.ocv
-        np.divide(2.0 * power_w[None, :], buf, out=buf)  # current
         if risky:  # beyond OCV²/4R the pack delivers what it can, OCV/2R (as the chain's battery)
-            np.copyto(buf, np.broadcast_to(2.0 * self.ocv / self.r_d4, buf.shape), where=short)
+            short = disc < 0.0
+            np.copyto(buf, np.broadcast_to(self.i_short, buf.shape), where=short)
         a = np.where(power_w < 0.0, self.eta_c, 1.0) * (dt * self.scale)
         buf *= a[None, :]
         np.subtract(self.node, buf, out=buf)  # next position on the padded grid

@@ -1,7 +1,7 @@
 """Equivalent consumption minimisation strategy (ECMS) for a series hybrid.
 
 At every interval the genset output ``u`` — off, or one of the levels of
-:meth:`qsim.strategies.registry.Problem.levels_w` — that minimises the equivalent power
+:meth:`qsim.strategies.problem.Problem.levels_w` — that minimises the equivalent power
 
     H(u) = P_fuel(u) + s·P_stored(P_bus - u)
 
@@ -18,7 +18,7 @@ vary little inside a charge-sustaining window: the battery terms are evaluated a
 all intervals at once, so one evaluation is a few ``(T × levels)`` array operations and there is no
 time loop. The equivalence factor ``s`` is found so that the cycle ends charge-sustaining:
 ``g(s) = SOC_end(s) - SOC_init = 0``, with ``SOC_end`` from the chain's own battery
-(:func:`qsim.strategies.registry.soc_path`); ``g`` rises with ``s`` (dearer battery energy → more charging),
+(:func:`qsim.strategies.problem.soc_path`); ``g`` rises with ``s`` (dearer battery energy → more charging),
 the root is bracketed from ``s₀ = 1/(η_genset,best·η_c)`` and refined by the Illinois variant of
 regula falsi. ``g`` is a step function (discrete levels), so the search stops at ``|g| ≤ tol`` or
 where the bracket has closed, and the residual is reported. ``equivalence_factor`` fixes ``s``.
@@ -29,7 +29,7 @@ SOC: :func:`_penalised_run` is a loop over time steps (state: SOC, engine timers
 vectorised over the levels; slower, and reported separately in the benchmark.
 
 Minimum on/off times: without the penalty the wanted on/off sequence (``H_on < H_off``) is passed
-through :func:`qsim.strategies.registry.enforce_min_times`; a forced-on interval runs at its best on-level.
+through :func:`qsim.strategies.problem.enforce_min_times`; a forced-on interval runs at its best on-level.
 Start fuel is not in the instantaneous cost (it has no memory); it is counted in the result.
 """
 
@@ -38,7 +38,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.strategies.registry import Decision, Problem, battery_step, enforce_min_times, infeasible_penalty_w, soc_path
+from qsim.battery.current import rint_current_a
+from qsim.strategies.problem import Decision, Problem, battery_step, enforce_min_times, infeasible_penalty_w, soc_path
 
 F64 = NDArray[np.float64]
 
@@ -47,9 +48,8 @@ def _tables(prob: Problem):
     """Per interval and level, at ``soc_target``: the s-independent part of H and the stored power
     when on, (T, levels) in float32 (decisions only compare them); the SOC drop when on (T, levels);
     the same three for the engine off, (T,). Infeasible battery powers carry
-    :func:`qsim.strategies.registry.infeasible_penalty_w`. (The Rint
-    relations of :func:`qsim.strategies.registry.battery_step` at one SOC, written in place: the tables are
-    the largest arrays of a run.)"""
+    :func:`qsim.strategies.problem.infeasible_penalty_w`. (The Rint relations of
+    :func:`qsim.strategies.problem.battery_step` at one SOC, without its per-interval SOC.)"""
     lv = prob.levels_w()
     fuel = prob.genset.line.fuel_power(lv)
     bus = prob.bus_power_w
@@ -59,27 +59,18 @@ def _tables(prob: Problem):
     r_d, r_c = float(bat.resistance_ohm(soc, False)), float(bat.resistance_ohm(soc, True))
     p_dis, p_chg = prob.discharge_max_w, prob.charge_max_w
 
-    def battery(p, dt):
+    def battery(p):
         chg = p < 0.0
-        w = np.multiply(chg, 4.0 * (r_c - r_d))  # 4R, by the sign of the power
-        w += 4.0 * r_d
-        w *= p
-        np.subtract(ocv * ocv, w, out=w)  # OCV² - 4RP
+        cur, disc = rint_current_a(ocv, np.where(chg, r_c, r_d), p)
         ok = None
-        if p.max() > p_dis or p.min() < -p_chg or w.min() < 0.0:
-            ok = (p <= p_dis) & (p >= -p_chg) & (w >= 0.0)
-            np.maximum(w, 0.0, out=w)
-        np.sqrt(w, out=w)
-        w += ocv
-        np.divide(p, w, out=w)
-        eta = np.multiply(chg, 2.0 * (bat.eta_c - 1.0))
-        eta += 2.0
-        w *= eta  # η·I: the charge into or out of the store
-        return w, ok
+        if p.max() > p_dis or p.min() < -p_chg or disc.min() < 0.0:
+            ok = (p <= p_dis) & (p >= -p_chg) & (disc >= 0.0)
+        cur *= np.where(chg, bat.eta_c, 1.0)  # η·I: the charge into or out of the store
+        return cur, ok
 
     p_on = np.subtract.outer(bus, lv)
-    cur_on, ok_on = battery(p_on, prob.dt_s[:, None])
-    cur_off, ok_off = battery(bus.copy(), prob.dt_s)
+    cur_on, ok_on = battery(p_on)
+    cur_off, ok_off = battery(bus)
     st_on = np.multiply(cur_on, ocv, dtype=np.float32)
     drop_on = cur_on
     drop_on *= (prob.dt_s / bat.capacity_c)[:, None]
