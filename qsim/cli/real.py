@@ -10,6 +10,7 @@ import click
 
 from qsim.cli.common import format_option, to_json
 from qsim.core.errors import OptionError
+from qsim.powertrains import registry
 
 
 def _fmt(x, spec: str, none: str = "—") -> str:
@@ -50,7 +51,7 @@ def estimate(vehicle, trip, wh_per_km, ambient_temp_c, soc_init, fmt):
     from rich.table import Table
 
     km = out["distance_m"] / 1000.0
-    what = "battery energy" if out["powertrain"] == "bev" else "fuel energy"
+    what = "battery energy" if registry.get(out["powertrain"]).battery_only else "fuel energy"
     t = Table(title=f"qsim estimate — {out['vehicle']} on {out['trip']} ({km:.2f} km, {what})", title_justify="left")
     for col in ("method", "kWh", "Wh/km", "Δ kWh", "Δ %", "note"):
         t.add_column(col, justify="left" if col in ("method", "note") else "right")

@@ -67,6 +67,12 @@ def get(name: str) -> Powertrain:
     return pt
 
 
+def declared(name: str) -> Powertrain | None:
+    """The declaration of ``name``, or None for a name this version does not know (a saved result
+    written by another version, say)."""
+    return get(name) if name in MODULES else None
+
+
 def check_sections(name: str, present: set[str]) -> None:
     """Raise ValueError (a schema error) where the sections ``present`` do not fit powertrain ``name``."""
     pt = get(name)

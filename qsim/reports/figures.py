@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from qsim.core.units import J_PER_KWH
+from qsim.powertrains import registry
 
 
 def kwh(j: float) -> str:
@@ -25,7 +26,8 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
     km = s["distance_m"] / 1000.0
     rows = [("duration", f"{s['duration_s']:.0f} s"), ("distance", f"{km:.3f} km"),
             ("test mass", f"{s['test_mass_kg']:.0f} kg")]
-    if s["powertrain"] in ("conventional", "series_hev") or s["fuel_j"] > 0:
+    pt = registry.declared(s["powertrain"])
+    if (pt is not None and pt.fuelled) or s["fuel_j"] > 0:
         rows += [("fuel", f"{s['fuel_l']:.3f} L  ({s['fuel_l_per_100km']:.2f} L/100 km, "
                   f"{s['co2_g_per_km']:.0f} g CO2/km)"), ("fuel energy (LHV)", f"{kwh(s['fuel_j'])} kWh")]
     if s.get("soc_start") is not None:
@@ -35,7 +37,7 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
                  ("SOC", f"{s['soc_start']:.4f} → {s['soc_end']:.4f}")]
     if s.get("regen_j"):
         rows.append(("regenerated (machine shaft)", f"{kwh(s['regen_j'])} kWh"))
-    if s.get("strategy") and s["powertrain"] == "series_hev":
+    if s.get("strategy") and pt is not None and pt.strategies:
         eq = f", s = {s['equivalence_factor']:.3f}" if s.get("equivalence_factor") is not None else ""
         rows += [("strategy", f"{s['strategy']}{eq}"),
                  ("engine", f"{s['engine_starts']} starts, on for {s['engine_on_s']:.0f} s"),
