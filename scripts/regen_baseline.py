@@ -1,5 +1,5 @@
 """Regenerate tests/baseline/bundled.json: the energy totals of every bundled vehicle on the
-standard cycles, which tests/test_baseline.py checks with `qsim check`.
+standard cycles, which tests/studies/test_baseline.py checks with `qsim check`.
 
 Run it (and commit the diff) only after an intended change to the physics or the bundled data:
 

@@ -293,7 +293,7 @@ def _monotone_rows(fuel: F64) -> NDArray[np.intp]:
     between near-ties (FC_PRIUS_JPN: 1100–1300, 1600–1750 and 1950–2200 rpm). The monotone line costs
     at most 0.12 % more fuel than the pointwise least at any power (mean 0.003 %) for the bundled
     genset — below the map's own resolution — and gives a speed schedule a genset controller can
-    follow (tests/test_genset.py).
+    follow (tests/stages/test_genset.py).
     """
     n_s, n_p = fuel.shape
     f_min = np.min(fuel, axis=0)

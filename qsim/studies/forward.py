@@ -39,7 +39,7 @@ resistance and a DC machine's no-load current switch on with motion; stepping ov
 would cost the method its order). Tolerance, measured on the bundled ``hilly_circuit`` with the
 three-wheeler: halving the 2 m default step changes lap time and lap energy by < 1e-5 (relative)
 for every strategy; on a 600 m loop, where the standing start weighs more, by < 1e-4
-(``tests/test_route_forward.py``). A variant that cannot finish a step (``e₁ ≤ 0``: it stops on a
+(``tests/studies/test_route_forward.py``). A variant that cannot finish a step (``e₁ ≤ 0``: it stops on a
 climb) is marked ``stalled``. The battery (the vehicle's model, vectorised over the run) is
 evaluated once on the resulting power trace (per step: mean power over the step time).
 

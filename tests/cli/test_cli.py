@@ -66,7 +66,7 @@ def test_run_json_bev(monkeypatch):
     assert s["trace_miss_s"] == 0.0
     # the JSON is Result.summary() of the Python API — with the same battery solver: `qsim run` uses
     # the array solver, the API the compiled one when numba is installed (they agree within their
-    # 1e-10 tolerance, tests/test_battery_rint.py)
+    # 1e-10 tolerance, tests/battery/test_battery_rint.py)
     monkeypatch.setenv("QSIM_KERNELS", "numpy")
     api = qsim.simulate(qsim.load_vehicle("compact_bev"), qsim.load_cycle("udds")).summary()
     assert s["battery_j"] == pytest.approx(api["battery_j"], rel=1e-12)

@@ -15,7 +15,7 @@ from qsim.core.errors import OptionError, VehicleError
 from qsim.io.resources import data_dir
 
 ROOT = Path(__file__).resolve().parent.parent.parent
-STRATEGIES = ("thermostat", "power_follower", "ecms")  # dp: tests/test_strategies.py
+STRATEGIES = ("thermostat", "power_follower", "ecms")  # dp: tests/strategies/test_strategies.py
 THERMO = "[control.thermostat]\nsoc_low = 0.5\nsoc_high = 0.7"
 
 

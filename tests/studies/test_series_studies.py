@@ -36,6 +36,6 @@ def test_strategy_comparison_orders_the_strategies():
     res = load("strategy_comparison").compare("nycc")
     assert res["dp"]["gap_to_dp_pct"] == 0.0
     for s in ("thermostat", "power_follower", "ecms"):
-        assert res[s]["gap_to_dp_pct"] >= -0.3, s  # the DP grid error, see tests/test_strategies.py
+        assert res[s]["gap_to_dp_pct"] >= -0.3, s  # the DP grid error, see tests/strategies/test_strategies.py
     rules = min(res["thermostat"]["gap_to_dp_pct"], res["power_follower"]["gap_to_dp_pct"])
     assert res["ecms"]["gap_to_dp_pct"] < rules
