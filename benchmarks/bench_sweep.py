@@ -11,7 +11,7 @@ wall-clock second per core (``N × 1369 s / wall``), medians of ``--repeats`` ru
 * ``sweep``: ``qsim.sweeps.sweep.run_sweep`` end to end on one core (``workers=1``, in-process): the
   plan (probe vehicles, verification), per-variant schema validation, the array passes and writing
   the Parquet dataset;
-* ``chain``: the evaluation alone (``qsim.sweeps.variants.evaluate_group`` on the built group: the array
+* ``chain``: the evaluation alone (``qsim.sweeps.groups.evaluate_group`` on the built group: the array
   passes, or with the compiled solver the compiled totals of :mod:`qsim.kernels.bev`), without the
   plan and the Parquet output;
 * ``zip``: the same sweep zipped (every variant's vehicle built from the TOML dict), N = 1 000;
@@ -80,7 +80,7 @@ MASS_KG = {VEHICLE: (1300.0, 1800.0), SERIES: (1150.0, 1450.0)}
 def spec_for(n: int, mode: str = "grid", vehicle: str = VEHICLE):
     """The benchmark sweep of ``n`` variants: mass × motor size; for the series hybrid also
     ``control.strategy = "thermostat"`` (its file's strategy is ECMS)."""
-    from qsim.sweeps.sweep import SweepSpec, parse_spec
+    from qsim.sweeps.spec import SweepSpec, parse_spec
 
     lo, hi = MASS_KG[vehicle]
     if mode == "zip":
@@ -120,7 +120,7 @@ def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1, vehic
 def time_chain(n: int, repeats: int, vehicle: str = VEHICLE) -> dict:
     from qsim.core.cycle import discretise
     from qsim.sweeps.sweep import prepare
-    from qsim.sweeps.variants import evaluate_group
+    from qsim.sweeps.groups import evaluate_group
 
     _, cycles, _, codes, plan = prepare(spec_for(n, vehicle=vehicle))
     groups, _ = plan.build(codes)

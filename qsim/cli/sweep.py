@@ -203,7 +203,9 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
       qsim sweep --sweep-file study.toml -o study.parquet --resume
       qsim sweep --summary mass_power.parquet
     """
-    from qsim.sweeps.sweep import SweepError, SweepSpec, analyse, load_sweep_file, parse_set, run_sweep
+    from qsim.sweeps.analysis import analyse
+    from qsim.sweeps.spec import SweepError, SweepSpec, load_sweep_file, parse_set
+    from qsim.sweeps.sweep import run_sweep
 
     if summary_path:
         if args or sets or output:
@@ -269,7 +271,7 @@ def table(results, objective, top, maximize, only_cycle, fmt):
       qsim table mass_power.parquet
       qsim table mass_power.parquet --objective loss_motor_j --cycle udds --top 5
     """
-    from qsim.sweeps.sweep import analyse
+    from qsim.sweeps.analysis import analyse
 
     _print_analysis(analyse(results, objective, top, maximize, only_cycle), fmt)
 

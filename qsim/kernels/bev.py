@@ -1,7 +1,7 @@
 """Compiled totals of battery-electric design variants (optional: needs ``numba``, ``qsim[fast]``).
 
 A sweep reports one row of totals per variant; the array chain (:func:`qsim.core.chain.evaluate` on
-stacked variants, then :func:`qsim.core.audit.audit` and :func:`qsim.sweeps.variants.summaries`) gets them by
+stacked variants, then :func:`qsim.core.audit.audit` and :func:`qsim.sweeps.summaries.summaries`) gets them by
 building every flow of every stage as a (variants × intervals) array — some hundred passes over
 memory — and integrating the lines. This module computes the same totals in one compiled pass per
 variant, interval by interval, with nothing but the totals leaving the loop: road load, wheel,

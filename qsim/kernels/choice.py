@@ -105,7 +105,7 @@ def gear_chooser():
 
 def bev_totals():
     """The compiled totals of stacked battery-electric variants (:mod:`qsim.kernels.bev`, for
-    :func:`qsim.sweeps.variants.evaluate_group`), or ``None`` for the array passes. The same switch."""
+    :func:`qsim.sweeps.groups.evaluate_group`), or ``None`` for the array passes. The same switch."""
     return _module("bev")
 
 

@@ -101,7 +101,7 @@ def evaluate_series(veh: Vehicle, iv: Intervals, soc_init: float | None = None) 
     """Run the series-hybrid chain with the vehicle's ``[control] strategy`` (module docstring).
 
     Design variants stacked on a leading axis (see :func:`stacks`) give flows of shape (N, T);
-    their per-variant totals are then :func:`qsim.sweeps.variants.summaries`' (the hybrid summary fields
+    their per-variant totals are then :func:`qsim.sweeps.summaries.summaries`' (the hybrid summary fields
     of a single run are not computed)."""
     soc0 = _soc(veh.soc_init if soc_init is None else soc_init)
     side = bus_demand(veh, iv)

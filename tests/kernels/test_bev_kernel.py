@@ -1,12 +1,12 @@
 """The compiled totals of battery-electric variants (:mod:`qsim.kernels.bev`) against the array chain.
 
-The reference is the array chain on the same stacked variants (:func:`qsim.sweeps.variants.evaluate_stacked`
+The reference is the array chain on the same stacked variants (:func:`qsim.sweeps.groups.evaluate_stacked`
 with the battery's compiled SOC solver, which the pass calls itself), and a single run per variant.
 The pass repeats the stages' operations in their order, so every interval's value of every audit
 line (and of the battery's chemical and terminal power, the regenerated and the traction power) must
 be the array chain's to the bit, and which variants miss the trace must agree; the totals then differ
 by the order of summation only (a sequential sum against a matrix–vector product: 1e-12 relative,
-1e-6 J absolute for lines that sum to about zero, as in ``tests/test_sweep_variants.py``). Checked for
+1e-6 J absolute for lines that sum to about zero, as in ``tests/sweeps/test_sweep_variants.py``). Checked for
 both bundled vehicles the pass applies to, on every bundled cycle, with each option it repeats, on
 grade and wind, where variants miss the trace, and for random variants. A stage whose equations
 change without the pass following fails here.
@@ -23,7 +23,8 @@ from hypothesis import strategies as st
 
 import qsim
 from builders import cycle
-from qsim.sweeps import variants as V
+from qsim.sweeps import groups as G
+from qsim.sweeps.summaries import summary_columns
 from qsim.core.cycle import discretise
 from qsim.core.maps import Map2D
 from qsim.io.resources import bundled_names
@@ -39,7 +40,7 @@ AUDIT_LINES = bev_kernel.LINES[:13]
 def _group(name, variants, extra=None):
     """The variants (dicts of overrides on ``name``, plus ``extra`` for all) stacked in one group."""
     vehs = [qsim.load_vehicle(name, {**(extra or {}), **v}) for v in variants]
-    groups = V.group_vehicles(vehs, list(range(len(vehs))))
+    groups = G.group_vehicles(vehs, list(range(len(vehs))))
     assert len(groups) == 1
     return groups[0]
 
@@ -61,7 +62,7 @@ def _check_lines(group, cyc, monkeypatch):
     monkeypatch.setenv("QSIM_KERNELS", "numba")
     veh, m = group.vehicle()
     iv = discretise(cyc)
-    flows, au = V.evaluate_stacked(veh, m, iv)
+    flows, au = G.evaluate_stacked(veh, m, iv)
     got = bev_kernel.totals(veh, iv, m, trace=True)
     assert got is not None, "the pass does not apply to this vehicle"
     tot, missed, lines = got
@@ -86,10 +87,10 @@ def _check_sweep(group, cyc, monkeypatch):
     """The group's columns with the pass (and the array chain for variants that miss the trace)
     against the array chain's columns and one single run per variant."""
     monkeypatch.setenv("QSIM_KERNELS", "numba")
-    got, got_err = V.evaluate_group(group, cyc)
-    ref, ref_err = V.evaluate_group(group, cyc, compiled=False)
+    got, got_err = G.evaluate_group(group, cyc)
+    ref, ref_err = G.evaluate_group(group, cyc, compiled=False)
     assert got_err == ref_err == {}
-    for c in V.summary_columns():
+    for c in summary_columns():
         a, b = got[c], ref[c]
         if a.dtype == object:
             assert list(a) == list(b), c
@@ -197,10 +198,10 @@ def test_the_pass_is_used_by_a_sweep_and_only_when_the_compiled_solvers_are_on(m
 
     monkeypatch.setattr(bev_kernel, "totals", spy)
     monkeypatch.setenv("QSIM_KERNELS", "numpy")
-    V.evaluate_group(group, cyc)
+    G.evaluate_group(group, cyc)
     assert calls == []
     monkeypatch.setenv("QSIM_KERNELS", "numba")
-    V.evaluate_group(group, cyc)
+    G.evaluate_group(group, cyc)
     assert calls == [1]
 
 

@@ -13,13 +13,14 @@ from click.testing import CliRunner
 
 import qsim
 from qsim.kernels import choice as kernels
-from qsim.sweeps import sweep as S
+from qsim.sweeps.spec import SweepSpec, parse_set
+from qsim.sweeps.sweep import run_sweep
 from qsim.cli.app import cli
 from qsim.core.errors import OptionError
 
 
 def _spec(*sets, cycles=("udds",), vehicle="compact_bev"):
-    return S.SweepSpec(vehicle, cycles, tuple(S.parse_set(s) for s in sets))
+    return SweepSpec(vehicle, cycles, tuple(parse_set(s) for s in sets))
 
 
 def test_auto_uses_the_array_solver_for_single_runs_and_small_sweeps(monkeypatch):
@@ -68,7 +69,7 @@ def test_a_sweep_gives_the_same_rows_with_either_solver(tmp_path, monkeypatch):
     rows = {}
     for m in ("numpy", "numba"):
         monkeypatch.setenv("QSIM_KERNELS", m)
-        rep = S.run_sweep(spec, tmp_path / m, workers=1)
+        rep = run_sweep(spec, tmp_path / m, workers=1)
         assert rep.battery_solver == m
         rows[m] = pq.read_table(tmp_path / m).sort_by([("variant", "ascending"), ("cycle", "ascending")]).to_pandas()
     a, b = rows["numpy"], rows["numba"]
@@ -91,7 +92,7 @@ def test_auto_hands_the_compiled_solver_to_pool_workers(tmp_path, monkeypatch):
     cols = ("battery_j", "loss_battery_internal_j", "soc_end")
 
     def rows(name, **kw):
-        rep = S.run_sweep(spec, tmp_path / name, part_size=4, **kw)
+        rep = run_sweep(spec, tmp_path / name, part_size=4, **kw)
         t = pq.read_table(tmp_path / name).sort_by([("variant", "ascending")]).to_pandas()
         return rep, np.array([t[c].to_numpy() for c in cols])
 

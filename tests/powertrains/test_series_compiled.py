@@ -22,8 +22,9 @@ from qsim.battery.rint import CellTable, RintParams
 from qsim.core.cycle import discretise
 from qsim.powertrains.series_hev import bus_demand, problem, stacks, with_strategy
 from qsim.strategies.registry import run
-from qsim.sweeps.sweep import SweepSpec, parse_spec, prepare
-from qsim.sweeps.variants import evaluate_group
+from qsim.sweeps.groups import evaluate_group
+from qsim.sweeps.spec import SweepSpec, parse_spec
+from qsim.sweeps.sweep import prepare
 
 pytest.importorskip("numba")
 
@@ -260,7 +261,8 @@ def test_cs_factor_by_hand(veh):
 def test_a_hybrid_sweep_ranks_by_the_cs_corrected_fuel(tmp_path):
     """Hybrid variants end at different SOCs: their sweep rows carry the CS-corrected fuel of a single
     run, and the summary ranks by it unless told otherwise."""
-    from qsim.sweeps.sweep import analyse, run_sweep
+    from qsim.sweeps.analysis import analyse
+    from qsim.sweeps.sweep import run_sweep
 
     spec = SweepSpec("series_hev", ("udds",), (parse_spec("chassis.mass_kg", [1200.0, 1400.0]),
                                                 parse_spec("control.strategy", ["thermostat"])))
@@ -286,7 +288,7 @@ def test_a_hybrid_sweep_ranks_by_the_cs_corrected_fuel(tmp_path):
 def test_default_objective_per_powertrain():
     import pandas as pd
 
-    from qsim.sweeps.sweep import default_objective
+    from qsim.sweeps.analysis import default_objective
 
     nan = float("nan")
     assert default_objective(pd.DataFrame({"battery_j": [1e6], "fuel_j": [0.0],

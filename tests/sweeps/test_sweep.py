@@ -13,7 +13,8 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.sweeps import sweep as S
+from qsim.sweeps.spec import SweepError, SweepSpec, distinct_values, load_sweep_file, parse_set, variant_table
+from qsim.sweeps.sweep import default_part_size, run_sweep
 from qsim.cli.app import QsimGroup
 from qsim.cli.sweep import sweep as sweep_cmd
 from qsim.cli.sweep import table as table_cmd
@@ -38,28 +39,28 @@ def run(cli, *args):
 
 
 def test_lists_ranges_and_distributions():
-    assert S.parse_set("chassis.mass_kg=1200,1400, 1600").values == (1200, 1400, 1600)
-    assert S.parse_set("battery.cells_parallel=1:4:1").values == (1, 2, 3, 4)  # stop included, ints stay ints
-    r = S.parse_set("chassis.mass_kg=1200:1500:100.0")
+    assert parse_set("chassis.mass_kg=1200,1400, 1600").values == (1200, 1400, 1600)
+    assert parse_set("battery.cells_parallel=1:4:1").values == (1, 2, 3, 4)  # stop included, ints stay ints
+    r = parse_set("chassis.mass_kg=1200:1500:100.0")
     assert r.values == (1200.0, 1300.0, 1400.0, 1500.0) and all(isinstance(v, float) for v in r.values)
-    assert S.parse_set("road_load.drag_coefficient=0.3:0.25:-0.025").values == pytest.approx((0.3, 0.275, 0.25))
-    assert S.parse_set("x.y=0.1:0.35:0.1").values == pytest.approx((0.1, 0.2, 0.3))  # stop not on the grid
-    assert S.parse_set("motor.efficiency_map=MC_AC75_eff,'MC_PM49_eff'").values == ("MC_AC75_eff", "MC_PM49_eff")
-    assert S.parse_set("engine.fuel_cut=true,false").values == (True, False)
-    n = S.parse_set("chassis.mass_kg=normal(1500, 50)")
+    assert parse_set("road_load.drag_coefficient=0.3:0.25:-0.025").values == pytest.approx((0.3, 0.275, 0.25))
+    assert parse_set("x.y=0.1:0.35:0.1").values == pytest.approx((0.1, 0.2, 0.3))  # stop not on the grid
+    assert parse_set("motor.efficiency_map=MC_AC75_eff,'MC_PM49_eff'").values == ("MC_AC75_eff", "MC_PM49_eff")
+    assert parse_set("engine.fuel_cut=true,false").values == (True, False)
+    n = parse_set("chassis.mass_kg=normal(1500, 50)")
     assert (n.kind, n.args) == ("normal", (1500.0, 50.0))
-    assert S.parse_set("chassis.mass_kg=uniform(1400,1600)").args == (1400.0, 1600.0)
-    assert S.parse_set("a.b=1,1,2").values == (1, 1, 2)  # as given (a zip pairs them so)
-    assert S.parse_set("a.b=1,1,2").levels() == ([1, 2], [0, 0, 1])
-    assert S.parse_set("a.b=1,1.0,true,1").levels() == ([1, 1.0, True], [0, 1, 2, 0])  # types differ
-    assert S.distinct_values([[1, 2], [1, 2], [3]]) == ([[1, 2], [3]], [0, 0, 1])  # unhashable (TOML arrays)
+    assert parse_set("chassis.mass_kg=uniform(1400,1600)").args == (1400.0, 1600.0)
+    assert parse_set("a.b=1,1,2").values == (1, 1, 2)  # as given (a zip pairs them so)
+    assert parse_set("a.b=1,1,2").levels() == ([1, 2], [0, 0, 1])
+    assert parse_set("a.b=1,1.0,true,1").levels() == ([1, 1.0, True], [0, 1, 2, 0])  # types differ
+    assert distinct_values([[1, 2], [1, 2], [3]]) == ([[1, 2], [3]], [0, 0, 1])  # unhashable (TOML arrays)
 
 
 def test_a_value_given_twice_is_one_grid_value_and_a_zip_pair_of_its_own():
-    values, codes = S.variant_table(_spec("a.b=1,1,2", "c.d=10,20"))
+    values, codes = variant_table(_spec("a.b=1,1,2", "c.d=10,20"))
     assert values == [[1, 2], [10, 20]] and codes.tolist() == [[0, 0], [0, 1], [1, 0], [1, 1]]
     spec = _spec("a.b=1,1,2", "c.d=10,20,20", mode="zip")
-    values, codes = S.variant_table(spec)
+    values, codes = variant_table(spec)
     assert spec.n_variants() == 3
     assert [[values[k][c] for k, c in enumerate(row)] for row in codes] == [[1, 10], [1, 20], [2, 20]]
 
@@ -78,10 +79,10 @@ def test_distinct_values_looks_each_value_up_once():
         __hash__ = float.__hash__
 
     xs = [Counted(i) for i in range(20_000)]
-    out, index = S.distinct_values(xs + xs[:10])
+    out, index = distinct_values(xs + xs[:10])
     assert out == xs and index[-10:] == list(range(10))
     Counted.eq = 0
-    S.distinct_values(xs)
+    distinct_values(xs)
     assert Counted.eq == 0
 
 
@@ -101,36 +102,36 @@ def test_distinct_values_looks_each_value_up_once():
     ("chassis.mass_kg=", "empty SPEC"),
 ])
 def test_bad_specs(item, message):
-    with pytest.raises(S.SweepError, match=message):
-        S.parse_set(item)
+    with pytest.raises(SweepError, match=message):
+        parse_set(item)
 
 
 def _spec(*sets, mode="grid", samples=None, seed=0, cycles=("udds",), vehicle=BEV):
-    return S.SweepSpec(vehicle, cycles, tuple(S.parse_set(s) for s in sets), mode=mode, samples=samples, seed=seed)
+    return SweepSpec(vehicle, cycles, tuple(parse_set(s) for s in sets), mode=mode, samples=samples, seed=seed)
 
 
 def test_grid_zip_and_latin_hypercube():
-    values, codes = S.variant_table(_spec("a.b=1,2,3", "c.d=10,20"))
+    values, codes = variant_table(_spec("a.b=1,2,3", "c.d=10,20"))
     assert codes.tolist() == [[0, 0], [0, 1], [1, 0], [1, 1], [2, 0], [2, 1]]  # first key slowest
-    values, codes = S.variant_table(_spec("a.b=1,2,3", "c.d=10,20,30", mode="zip"))
+    values, codes = variant_table(_spec("a.b=1,2,3", "c.d=10,20,30", mode="zip"))
     assert codes.tolist() == [[0, 0], [1, 1], [2, 2]]
-    with pytest.raises(S.SweepError, match="same number of values"):
+    with pytest.raises(SweepError, match="same number of values"):
         _spec("a.b=1,2,3", "c.d=10,20", mode="zip")
-    with pytest.raises(S.SweepError, match="needs --sample"):
+    with pytest.raises(SweepError, match="needs --sample"):
         _spec("a.b=normal(1,0.1)")
     n = 50
     spec = _spec("a.b=uniform(0,10)", "c.d=normal(5,1)", "e.f=1,2", mode="sample", samples=n, seed=7)
-    values, codes = S.variant_table(spec)
+    values, codes = variant_table(spec)
     u = np.asarray(values[0])[codes[:, 0]] / 10
     assert sorted(np.floor(u * n).astype(int)) == list(range(n))  # each stratum exactly once
     from scipy.special import ndtr
     p = ndtr(np.asarray(values[1])[codes[:, 1]] - 5)
     assert sorted(np.floor(p * n).astype(int)) == list(range(n))
     assert sorted(np.bincount(codes[:, 2]).tolist()) == [25, 25]  # the list, sampled evenly
-    again, codes2 = S.variant_table(spec)
+    again, codes2 = variant_table(spec)
     assert again == values and (codes2 == codes).all()  # seeded
-    other, _ = S.variant_table(_spec("a.b=uniform(0,10)", "c.d=normal(5,1)", "e.f=1,2", mode="sample",
-                                     samples=n, seed=8))
+    other, _ = variant_table(_spec("a.b=uniform(0,10)", "c.d=normal(5,1)", "e.f=1,2", mode="sample",
+                                   samples=n, seed=8))
     assert other[0] != values[0]
 
 
@@ -138,13 +139,13 @@ def test_sweep_file(tmp_path):
     f = tmp_path / "study.toml"
     f.write_text('vehicle = "compact_bev"\ncycles = ["udds", "hwfet"]\ncombine = "zip"\n'
                  '[set]\n"chassis.mass_kg" = "1400,1500"\nmotor.peak_power_w = [60000, 80000]\n')
-    conf = S.load_sweep_file(f)
+    conf = load_sweep_file(f)
     assert conf["vehicle"] == BEV and conf["cycles"] == ("udds", "hwfet") and conf["mode"] == "zip"
     assert {p.key: p.values for p in conf["set"]} == {"chassis.mass_kg": (1400, 1500),
                                                        "motor.peak_power_w": (60000, 80000)}
     f.write_text('vehicle = "compact_bev"\ncycle = ["udds"]\n')
-    with pytest.raises(S.SweepError, match="did you mean 'cycles'"):
-        S.load_sweep_file(f)
+    with pytest.raises(SweepError, match="did you mean 'cycles'"):
+        load_sweep_file(f)
 
 
 # ----------------------------------------------------------------------------------- dataset
@@ -157,7 +158,7 @@ def _sorted(table):
 def test_dataset_is_one_table_for_pyarrow_pandas_and_polars(tmp_path):
     spec = _spec("chassis.mass_kg=1300:1700:100", "motor.peak_power_w=60000,90000", cycles=("udds", "hwfet"))
     out = tmp_path / "r.parquet"
-    rep = S.run_sweep(spec, out, workers=1, part_size=4)
+    rep = run_sweep(spec, out, workers=1, part_size=4)
     assert (rep.n_variants, rep.n_run, rep.n_failed) == (10, 10, 0)
     parts = sorted(p.name for p in out.iterdir() if p.suffix == ".parquet")
     assert parts == ["part-000000000-000000004.parquet", "part-000000004-000000008.parquet",
@@ -196,38 +197,38 @@ def test_resume_completes_only_the_missing_parts(tmp_path):
             raise Stop
 
     with pytest.raises(Stop):
-        S.run_sweep(spec, out, workers=1, part_size=2, progress=crash_after_two)
+        run_sweep(spec, out, workers=1, part_size=2, progress=crash_after_two)
     kept = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
     assert len(kept) == 2
     (out / ".part-000000004-000000006.parquet.x.tmp").write_bytes(b"half a part")  # a killed write
-    with pytest.raises(S.SweepError, match="already exists"):
-        S.run_sweep(spec, out, workers=1)
-    rep = S.run_sweep(spec, out, workers=1, resume=True)
+    with pytest.raises(SweepError, match="already exists"):
+        run_sweep(spec, out, workers=1)
+    rep = run_sweep(spec, out, workers=1, resume=True)
     assert rep.n_run == 9 - 4
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet") if p.name in kept} == kept
     assert not list(out.glob(".*.tmp"))
     t = pq.read_table(out)
     assert sorted(t["variant"].to_pylist()) == list(range(9))  # no duplicates, nothing lost
-    assert S.run_sweep(spec, out, workers=1, resume=True).n_run == 0
+    assert run_sweep(spec, out, workers=1, resume=True).n_run == 0
 
 
 def test_resume_refuses_another_sweep(tmp_path):
     out = tmp_path / "r.parquet"
-    S.run_sweep(_spec("chassis.mass_kg=1300,1400"), out, workers=1)
+    run_sweep(_spec("chassis.mass_kg=1300,1400"), out, workers=1)
     before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
-    with pytest.raises(S.SweepError, match="another sweep .*--set parameters"):
-        S.run_sweep(_spec("chassis.mass_kg=1300,1500"), out, workers=1, resume=True)
-    with pytest.raises(S.SweepError, match="another sweep .*cycles"):
-        S.run_sweep(_spec("chassis.mass_kg=1300,1400", cycles=("hwfet",)), out, workers=1, resume=True)
+    with pytest.raises(SweepError, match="another sweep .*--set parameters"):
+        run_sweep(_spec("chassis.mass_kg=1300,1500"), out, workers=1, resume=True)
+    with pytest.raises(SweepError, match="another sweep .*cycles"):
+        run_sweep(_spec("chassis.mass_kg=1300,1400", cycles=("hwfet",)), out, workers=1, resume=True)
     assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before
     (tmp_path / "plain").mkdir()
-    with pytest.raises(S.SweepError, match="not a qsim sweep dataset"):
-        S.run_sweep(_spec("chassis.mass_kg=1300,1400"), tmp_path / "plain", workers=1, resume=True)
+    with pytest.raises(SweepError, match="not a qsim sweep dataset"):
+        run_sweep(_spec("chassis.mass_kg=1300,1400"), tmp_path / "plain", workers=1, resume=True)
 
 
 def test_failing_variants_record_the_error_and_the_sweep_goes_on(tmp_path):
     out = tmp_path / "r.parquet"
-    rep = S.run_sweep(_spec("chassis.mass_kg=-5,1300,1400"), out, workers=1)
+    rep = run_sweep(_spec("chassis.mass_kg=-5,1300,1400"), out, workers=1)
     assert rep.n_failed == 1 and rep.n_run == 3
     df = _sorted(pq.read_table(out)).to_pandas()
     assert "chassis.mass_kg must be > 0" in df["error"][0] and df["error"][1:].isna().all()
@@ -238,7 +239,7 @@ def test_zip_with_repeated_values_runs_each_pair(tmp_path):
     """A zip whose lists repeat values (rows of a design table that share a mass) runs every row
     with its own pair; the totals equal single runs of those vehicles."""
     spec = _spec("chassis.mass_kg=1300,1300,1500,1300", "motor.peak_power_w=60000,80000,80000,60000", mode="zip")
-    S.run_sweep(spec, tmp_path / "z", workers=1)
+    run_sweep(spec, tmp_path / "z", workers=1)
     t = _sorted(pq.read_table(tmp_path / "z")).to_pylist()
     assert [(r["chassis.mass_kg"], r["motor.peak_power_w"]) for r in t] == [
         (1300, 60000), (1300, 80000), (1500, 80000), (1300, 60000)]
@@ -252,8 +253,8 @@ def test_zip_with_repeated_values_runs_each_pair(tmp_path):
 
 def test_process_pool_equals_in_process(tmp_path):
     spec = _spec("chassis.mass_kg=1300:1700:100", "road_load.drag_coefficient=0.26,0.3", cycles=("udds", "hwfet"))
-    a = S.run_sweep(spec, tmp_path / "a", workers=1, part_size=4)
-    b = S.run_sweep(spec, tmp_path / "b", workers=2, part_size=4)
+    a = run_sweep(spec, tmp_path / "a", workers=1, part_size=4)
+    b = run_sweep(spec, tmp_path / "b", workers=2, part_size=4)
     assert b.executor.startswith("process pool") and a.executor == "in-process"
     ta, tb = _sorted(pq.read_table(tmp_path / "a")), _sorted(pq.read_table(tmp_path / "b"))
     assert ta.drop(["error"]).equals(tb.drop(["error"]))
@@ -262,8 +263,8 @@ def test_process_pool_equals_in_process(tmp_path):
 def test_dask_local_cluster_equals_in_process(tmp_path):
     pytest.importorskip("distributed")
     spec = _spec("chassis.mass_kg=1300:1600:100", "motor.peak_power_w=60000,90000", cycles=("udds",))
-    a = S.run_sweep(spec, tmp_path / "a", workers=1, part_size=3)
-    d = S.run_sweep(spec, tmp_path / "d", scheduler="local", workers=1, part_size=3)
+    a = run_sweep(spec, tmp_path / "a", workers=1, part_size=3)
+    d = run_sweep(spec, tmp_path / "d", scheduler="local", workers=1, part_size=3)
     assert a.executor == "in-process" and d.executor.startswith("dask LocalCluster")
     da = _sorted(pq.read_table(tmp_path / "a")).to_pandas()
     dd = _sorted(pq.read_table(tmp_path / "d")).to_pandas()
@@ -441,7 +442,7 @@ def test_a_killed_sweep_process_resumes_without_duplicates_or_gaps(tmp_path, sig
 
     out = tmp_path / "r.parquet"
     n = 600  # 4 parts of 150 on one worker, 8 of 75 on two (qsim.sweeps.sweep.default_part_size), ~0.3 s each
-    size = S.default_part_size(n, workers)
+    size = default_part_size(n, workers)
     args = [sys.executable, "-m", "qsim", "sweep", BEV, "udds", "hwfet", "--set", "chassis.mass_kg=1300:1599:1",
             "--set", "motor.peak_power_w=60000,90000", "-o", str(out), "--workers", str(workers), "-q"]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)

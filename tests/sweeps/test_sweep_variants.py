@@ -1,10 +1,10 @@
-"""Vectorised variants (qsim.sweeps.variants): one array pass must give what one run per variant gives.
+"""Vectorised variants (qsim.sweeps.stack, groups, plan): one array pass must give what one run per variant gives.
 
 The reference is always ``qsim.simulate`` on a vehicle built by ``load_vehicle(name, overrides)``
 — the path a user takes for a single run. Tolerance 1e-12 relative: the array pass performs the
 same floating-point operations per element, and the battery's fixed-point iteration judges each
 variant's row on its own and keeps the pass it converges at, as its run alone does
-(``tests/test_battery_rint.py`` checks that part bit for bit).
+(``tests/battery/test_battery_rint.py`` checks that part bit for bit).
 """
 
 from __future__ import annotations
@@ -15,11 +15,17 @@ import numpy as np
 import pytest
 
 import qsim
-from qsim.sweeps import variants as V
 from qsim.core.audit import audit
 from qsim.core.chain import evaluate
-from qsim.core.cycle import discretise, load_cycle
+from qsim.core.cycle import Cycle, discretise, load_cycle
 from qsim.io.resources import bundled_names
+from qsim.kernels import choice as kernels
+from qsim.sweeps import groups as G
+from qsim.sweeps.groups import (CHUNK_ELEMENTS, VECTORISED_POWERTRAINS, Group, chunk_size, evaluate_group,
+                                evaluate_stacked, group_vehicles)
+from qsim.sweeps.plan import make_plan, section_groups
+from qsim.sweeps.stack import NARROW_NEEDS, leaves, narrow, stackable, stacked, unstackable, with_leaves
+from qsim.sweeps.summaries import TOTALS
 
 RTOL = 1e-12
 
@@ -31,7 +37,7 @@ def udds():
 
 def _assert_rows_equal(cols, pos, summary, where=""):
     """Columns of variant ``pos`` against one Result.summary()."""
-    for k in V.TOTALS:
+    for k in TOTALS:
         exp = summary[k]
         got = cols[k][pos]
         if exp is None:
@@ -53,11 +59,11 @@ def _assert_rows_equal(cols, pos, summary, where=""):
 
 
 def _run_plan(base, keys, values, codes, cycle, direct=False):
-    plan = V.make_plan(base, keys, values, codes, direct=direct)
+    plan = make_plan(base, keys, values, codes, direct=direct)
     groups, errors = plan.build(codes)
     out = {}
     for g in groups:
-        cols, errs = V.evaluate_group(g, cycle)
+        cols, errs = evaluate_group(g, cycle)
         assert not errs
         for pos, i in enumerate(g.index):
             out[i] = (cols, pos)
@@ -103,7 +109,7 @@ def test_bilinear_leaf_is_caught_by_the_verification(udds):
     keys = ("battery.cells_series", "battery.cells_parallel")
     values = [list(range(80, 120, 2)), [1, 2, 3, 4, 5, 6]]
     codes = np.array([(i, j) for i in range(len(values[0])) for j in range(6)])
-    plan = V.make_plan(base, keys, values, codes)
+    plan = make_plan(base, keys, values, codes)
     # road.mass_kg = chassis + m_cell·n_s·n_p: the sampled variants built from the file disagree
     # with the additive composition, so the plan builds every variant
     assert plan.mode == "direct" and "road.mass_kg" in plan.reason
@@ -128,7 +134,7 @@ def test_a_shift_schedule_sweep_evaluates_one_gear_and_equals_per_variant_runs(u
     # driveline flows are the same for every row ((1, T) arrays)
     base = qsim.load_vehicle("midsize_conventional", {"gearbox.shift": "schedule",
                                                       "gearbox.upshift_speeds_mps": [6.7, 11.2, 17.9, 20.1]})
-    assert V.chunk_size(base, udds.time_s.size - 1) == V.CHUNK_ELEMENTS // (udds.time_s.size - 1)
+    assert chunk_size(base, udds.time_s.size - 1) == CHUNK_ELEMENTS // (udds.time_s.size - 1)
     keys = ("engine.peak_power_w", "chassis.mass_kg", "road_load.drag_coefficient")
     values = [[70e3, 95e3, 120e3], [1200.0, 1500.0], [0.28, 0.34]]
     codes = np.array([(i, j, k) for i in range(3) for j in range(2) for k in range(2)])
@@ -166,7 +172,7 @@ def test_invalid_variants_record_their_error_like_load_vehicle():
     keys = ("battery.soc_min", "battery.soc_max", "chassis.mass_kg")
     values = [[0.1, 0.5], [0.4, 0.95], [1400.0, -5.0, 1500.0, 1600.0, 1700.0, 1800.0]]
     codes = np.array([(i, j, k) for i in range(2) for j in range(2) for k in range(6)])
-    plan = V.make_plan(base, keys, values, codes)
+    plan = make_plan(base, keys, values, codes)
     groups, errors = plan.build(codes)
     for r, code in enumerate(codes):
         try:
@@ -179,7 +185,7 @@ def test_invalid_variants_record_their_error_like_load_vehicle():
 
 
 def _errors_like_load_vehicle(base, keys, values, codes):
-    plan = V.make_plan(base, keys, values, codes)
+    plan = make_plan(base, keys, values, codes)
     assert plan.mode == "table", plan.reason
     groups, errors = plan.build(codes)
     for r, code in enumerate(codes):
@@ -194,7 +200,7 @@ def _errors_like_load_vehicle(base, keys, values, codes):
 
 def test_schema_checks_that_couple_sections_are_validated_together():
     # the series hybrid's thermostat thresholds must lie in the battery's SOC window: a file-level
-    # check across two sections (variants.COUPLED_SECTIONS), invalid only in some combinations
+    # check across two sections (plan.COUPLED_SECTIONS), invalid only in some combinations
     base = qsim.load_vehicle("series_hev")
     keys = ("battery.soc_min", "control.thermostat.soc_low", "chassis.mass_kg")
     # (the reference variant, the first, has the lowest soc_min and the highest soc_low: each section
@@ -215,9 +221,9 @@ def test_schema_checks_that_couple_sections_are_validated_together():
 
 
 def test_validation_factorises_over_sections_only_where_the_schema_allows():
-    assert V.section_groups(("chassis.mass_kg", "motor.peak_power_w", "road_load.drag_coefficient",
-                             "control.thermostat.soc_low", "battery.cells_parallel")) == [[0, 2], [1], [3, 4]]
-    assert V.section_groups(("chassis.mass_kg", "powertrain")) is None  # a file-level key: per variant
+    assert section_groups(("chassis.mass_kg", "motor.peak_power_w", "road_load.drag_coefficient",
+                           "control.thermostat.soc_low", "battery.cells_parallel")) == [[0, 2], [1], [3, 4]]
+    assert section_groups(("chassis.mass_kg", "powertrain")) is None  # a file-level key: per variant
     # every file-level check of the schema is one whose coupling COUPLED_SECTIONS lists; a new one
     # must be added there (or the sweep's validation may miss an invalid combination)
     from qsim.io import schema
@@ -229,40 +235,54 @@ def test_validation_factorises_over_sections_only_where_the_schema_allows():
 
 def test_a_variant_failing_in_the_chain_does_not_stop_the_others(udds, monkeypatch):
     base = qsim.load_vehicle("compact_bev")
-    g = V.group_vehicles([qsim.load_vehicle(base, {"chassis.mass_kg": m}) for m in (1400.0, 1500.0, 1600.0)],
-                         [0, 1, 2])[0]
-    real = V.evaluate
+    g = group_vehicles([qsim.load_vehicle(base, {"chassis.mass_kg": m}) for m in (1400.0, 1500.0, 1600.0)],
+                       [0, 1, 2])[0]
+    real = G.evaluate
 
     def flaky(veh, iv, soc):  # the 1500 kg variant raises, alone or in a batch
         if np.any(np.asarray(veh.road.mass_kg) == 1500.0 + 136.0):
             raise qsim.QsimError("boom")
         return real(veh, iv, soc)
 
-    monkeypatch.setattr(V, "evaluate", flaky)
-    cols, errors = V.evaluate_group(g, udds)
+    monkeypatch.setattr(G, "evaluate", flaky)
+    cols, errors = evaluate_group(g, udds)
     assert errors == {1: "boom"}
     assert np.isnan(cols["battery_j"][1]) and np.isfinite(cols["battery_j"][[0, 2]]).all()
 
 
-def test_a_leaf_the_chain_cannot_stack_is_found_and_split(udds, monkeypatch):
+def test_a_stacked_pass_that_raises_is_a_bug_not_a_slower_run(udds, monkeypatch):
+    # a stage that no longer broadcasts one of the stacked leaves must fail the sweep, not be
+    # remembered as structure (the declaration in qsim.sweeps.stack is knowledge, not a guess)
     base = qsim.load_vehicle("compact_bev")
     vehicles = [qsim.load_vehicle(base, {"road_load.drag_coefficient": c, "chassis.mass_kg": m})
                 for c in (0.26, 0.3) for m in (1400.0, 1600.0)]
-    g = V.group_vehicles(vehicles, [0, 1, 2, 3])[0]
-    real = V.evaluate
+    g = group_vehicles(vehicles, [0, 1, 2, 3])[0]
+    assert "road.drag_coefficient" in g.leaves
+    real = G.evaluate
 
     def picky(veh, iv, soc):  # a chain that only takes a scalar drag coefficient
         if np.ndim(veh.road.drag_coefficient):
             raise ValueError("the truth value of an array is ambiguous")
         return real(veh, iv, soc)
 
-    monkeypatch.setattr(V, "evaluate", picky)
-    monkeypatch.setattr(V, "_learned_unstackable", set())
-    cols, errors = V.evaluate_group(g, udds)
-    assert not errors and "road.drag_coefficient" in V._learned_unstackable
-    monkeypatch.setattr(V, "evaluate", real)
-    for pos, veh in enumerate(vehicles):
-        _assert_rows_equal(cols, pos, qsim.simulate(veh, udds).summary())
+    monkeypatch.setattr(G, "evaluate", picky)
+    with pytest.raises(ValueError, match="truth value"):
+        evaluate_group(g, udds, compiled=False)
+
+
+def test_a_declared_unstackable_leaf_splits_the_variants(udds):
+    # the engine's idle speed enters a Python max (qsim.sweeps.stack.UNSTACKABLE): one group per
+    # idle speed, the mass stacked within each, built from the file or composed from probes alike
+    base = qsim.load_vehicle("midsize_conventional")
+    assert "engine.idle_speed_radps" in unstackable(base)
+    keys = ("engine.idle_speed_radps", "chassis.mass_kg")
+    values = [[75.0, 83.8, 95.0], [1200.0, 1400.0, 1600.0]]
+    codes = np.array([(i, j) for i in range(3) for j in range(3)])
+    for direct in (True, False):
+        plan, groups, errors, out = _run_plan(base, keys, values, codes, udds, direct=direct)
+        assert not errors and sorted(len(g.index) for g in groups) == [3, 3, 3]
+        assert all("engine.idle_speed_radps" not in g.leaves and "road.mass_kg" in g.leaves for g in groups)
+        _check_against_simulate(base, plan, codes, out, udds, range(len(codes)))
 
 
 def _check_fallback_path(base):
@@ -281,50 +301,102 @@ def _check_fallback_path(base):
     assert all(f > 0 for f in fuel) and len(set(fuel)) == len(fuel)  # the variants really differ
 
 
-def _numeric_leaves(veh):
-    for path, v in V.leaves(veh).items():
-        if V.stackable(path, v) and np.isfinite(float(v)):
-            yield path, v
+SOLVERS = ["numpy"] + (["numba"] if kernels.available() else [])
+
+#: Every bundled vehicle, and the series hybrid with a rule strategy, whose variants stack when the
+#: compiled solver runs it (qsim.powertrains.series_hev.stacks).
+STACKING = [pytest.param(name, {}, id=name) for name in bundled_names("vehicles")] + [
+    pytest.param("series_hev", {"control.strategy": "thermostat"}, id="series_hev-thermostat")]
 
 
-@pytest.mark.parametrize("name", bundled_names("vehicles"))
-def test_every_numeric_leaf_broadcasts(name):
-    """Guards UNSTACKABLE: every numeric stage parameter not listed there must give, stacked over
-    three variants, what three separate evaluations give (when the chain changes, this test names
-    the parameter that no longer broadcasts)."""
-    veh = qsim.load_vehicle(name)
-    if veh.powertrain not in V.VECTORISED_POWERTRAINS:
-        _check_fallback_path(veh)
-        return
-    iv = discretise(load_cycle("udds"))
-    bad = []
-    for path, v in _numeric_leaves(veh):
-        if isinstance(v, (int, np.integer)):  # counts (cells in series …) stay integers
-            vals = [int(v), int(v) + 1, int(v) + 2]
-        else:
-            vals = [v, v * 0.98, v * 0.96] if v != 0 else [0.0, 0.01, 0.02]
-        try:
-            single = []
-            for x in vals:
-                f = evaluate(V.with_leaves(veh, {path: x}), iv, None)
-                single.append(audit(f.power_w, iv.dt_s).energy_j)
-        except qsim.QsimError:
-            continue  # this perturbation is not a valid vehicle on its own
-        batch = V.with_leaves(veh, {path: V.stacked(vals, path)})
-        for narrow in (False, True):
-            try:
-                flows, au = V.evaluate_stacked(batch, 3, iv, narrow=narrow)
-            except (ValueError, TypeError, IndexError) as exc:
-                if not narrow:  # (1, T) operating points may raise: evaluate_group then broadcasts
-                    bad.append(f"{path}: {type(exc).__name__}: {exc}")
+def _short_udds() -> Cycle:
+    """UDDS's first 400 s (its hill included): long enough for every stage to work, short enough to
+    run every leaf of every vehicle."""
+    c = load_cycle("udds")
+    return Cycle(name="udds_400s", time_s=c.time_s[:401], speed_mps=c.speed_mps[:401])
+
+
+def _two_values(v) -> list:
+    """Two different values of a numeric leaf (counts stay integers; an unbounded limit gets a bound)."""
+    if isinstance(v, (int, np.integer)):
+        return [int(v), int(v) + 1]
+    v = float(v)
+    if not np.isfinite(v):
+        return [v, 1e6]
+    return [v, v * 0.98] if v != 0 else [0.0, 0.01]
+
+
+def _takes_variants(veh) -> bool:
+    return veh.powertrain in VECTORISED_POWERTRAINS or G._stacks(veh)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize(("name", "overrides"), STACKING)
+def test_every_declared_stackable_leaf_stacks(name, overrides, solver):
+    """Guards the declaration of qsim.sweeps.stack (``unstackable``, ``narrow``): every numeric
+    stage parameter of a bundled vehicle that it does not declare unstackable must stack — two
+    variants in one pass give what two single runs give, without an exception — alone (on ``(N, T)``
+    operating points) and together with the test mass (on the operating points ``narrow`` chooses).
+    A leaf named here must be declared there, or its stage made to broadcast."""
+    with kernels.using(solver):
+        veh = qsim.load_vehicle(name, overrides)
+        if not _takes_variants(veh):
+            _check_fallback_path(veh)
+            return
+        iv = discretise(_short_udds())
+        lv = leaves(veh)
+        declared = unstackable(veh)
+        mass = _two_values(lv[NARROW_NEEDS])
+        bad, checked = [], 0
+        for path, v in lv.items():
+            if not stackable(path, v, declared):
                 continue
-            for line in single[0]:  # but whatever runs must be right
-                got = np.broadcast_to(au.energy_j[line], (3,))
-                exp = np.array([s[line] for s in single])
-                if not np.allclose(got, exp, rtol=RTOL, atol=1e-6):
-                    bad.append(f"{path} (narrow={narrow}): line {line} differs ({got} vs {exp})")
-                    break
-    assert not bad, "leaves that no longer broadcast (add them to qsim.sweeps.variants.UNSTACKABLE or UNSTACKABLE_PREFIXES):\n" + "\n".join(bad)
+            for changes in ({path: _two_values(v)}, {NARROW_NEEDS: mass, path: _two_values(v)}):
+                try:
+                    single = []
+                    for k in (0, 1):
+                        f = evaluate(with_leaves(veh, {p: x[k] for p, x in changes.items()}), iv, None)
+                        single.append(audit(f.power_w, iv.dt_s).energy_j)
+                except qsim.QsimError:
+                    continue  # this perturbation is not a valid vehicle on its own
+                batch = with_leaves(veh, {p: stacked(x, p) for p, x in changes.items()})
+                on_points = narrow(veh, changes)
+                where = f"{path} (with {', '.join(changes)}, narrow={on_points})"
+                try:
+                    _, au = evaluate_stacked(batch, 2, iv, narrow=on_points)
+                except Exception as exc:  # noqa: BLE001 - every failure is listed
+                    bad.append(f"{where}: {type(exc).__name__}: {exc}")
+                    continue
+                checked += 1
+                for line in single[0]:
+                    got = np.broadcast_to(au.energy_j[line], (2,))
+                    exp = np.array([s[line] for s in single])
+                    if not np.allclose(got, exp, rtol=RTOL, atol=1e-6):
+                        bad.append(f"{where}: line {line} differs ({got} vs {exp})")
+                        break
+    assert not bad, ("leaves that do not stack (declare them in qsim.sweeps.stack: UNSTACKABLE, "
+                     "UNSTACKABLE_PREFIXES or NARROW_EXCLUDES):\n" + "\n".join(bad))
+    assert checked > 20  # (most leaves perturb into valid vehicles)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize(("name", "overrides"), STACKING)
+def test_variants_differing_in_every_stackable_leaf_share_one_pass(name, overrides, solver):
+    """Two variants that differ in every declared-stackable leaf at once form one group, and the
+    sweep's own evaluation (chunks, compiled totals, the declared operating points) runs it without
+    an error: each row is its single run's summary."""
+    cyc = _short_udds()
+    with kernels.using(solver):
+        veh = qsim.load_vehicle(name, overrides)
+        declared = unstackable(veh)
+        other = with_leaves(veh, {p: _two_values(v)[1] for p, v in leaves(veh).items()
+                                  if stackable(p, v, declared)})
+        groups = group_vehicles([veh, other], [0, 1])
+        assert len(groups) == 1 and len(groups[0].leaves) > 20
+        cols, errors = evaluate_group(groups[0], cyc)
+        assert not errors
+        for pos, v in enumerate((veh, other)):
+            _assert_rows_equal(cols, pos, qsim.simulate(v, cyc).summary(), where=(name, solver, pos))
 
 
 def test_chunks_bound_the_memory(udds):
@@ -332,15 +404,15 @@ def test_chunks_bound_the_memory(udds):
     base = qsim.load_vehicle("compact_bev")
 
     def peak(n):
-        g = V.Group(template=base, index=list(range(n)),
+        g = Group(template=base, index=list(range(n)),
                     leaves={"road.mass_kg": list(np.linspace(1400, 1800, n)),
                             "wheel.driven_mass_kg": list(0.58 * np.linspace(1400, 1800, n))})
         tracemalloc.start()
-        V.evaluate_group(g, udds, chunk=32)
+        evaluate_group(g, udds, chunk=32)
         p = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         return p
 
     small, large = peak(32), peak(320)
     assert large < 1.25 * small  # ten times the variants, about the same peak
-    assert V.chunk_size(base, udds.time_s.size - 1) * (udds.time_s.size - 1) <= V.CHUNK_ELEMENTS
+    assert chunk_size(base, udds.time_s.size - 1) * (udds.time_s.size - 1) <= CHUNK_ELEMENTS

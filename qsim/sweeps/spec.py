@@ -1,0 +1,317 @@
+"""Sweep definitions: parameter specs, their combination into variants, and sweep files.
+
+A sweep is one vehicle, one or more cycles and a set of TOML keys, each with a SPEC:
+
+* a list ``a,b,c`` (numbers, ``true``/``false`` or names such as a map file),
+* a range ``start:stop:step`` (``stop`` included when the steps land on it; integers stay integers),
+* a distribution for sampling: ``normal(mu,sigma)`` (σ > 0) or ``uniform(a,b)`` (a < b).
+
+Combination: ``grid`` (Cartesian product, the first key varying slowest), ``zip`` (the i-th value of
+every key) or ``sample`` (``N`` variants by Latin hypercube sampling, seeded: each key's range of
+probability is cut into ``N`` equal strata, each stratum used once, in an independent random order
+per key; McKay, Beckman & Conover 1979, *Technometrics* 21(2)). Lists and ranges are sampled as
+discrete uniform distributions over their values.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qsim.core.errors import QsimError, did_you_mean
+
+MODES = ("grid", "zip", "sample")
+MAX_VARIANTS = 10_000_000
+
+
+class SweepError(QsimError):
+    """A sweep definition, its output folder or its executor is invalid."""
+
+
+# --------------------------------------------------------------------------------------------
+# Parameter specs
+
+
+@dataclass(frozen=True)
+class Param:
+    """One varied key: ``kind`` is ``list``, ``range``, ``normal`` or ``uniform``."""
+
+    key: str
+    kind: str
+    values: tuple = ()  # list and range
+    args: tuple[float, ...] = ()  # distributions
+    text: str = ""
+
+    @property
+    def is_distribution(self) -> bool:
+        return self.kind in ("normal", "uniform")
+
+    def levels(self) -> tuple[list[Any], list[int]]:
+        """The distinct values (first occurrence first) and the position of each given value among
+        them: a grid and a sample combine the distinct values, a zip pairs the values as given."""
+        return distinct_values(self.values)
+
+    def canonical(self) -> list:
+        return [self.key, self.kind, list(self.values) if not self.is_distribution else list(self.args)]
+
+
+_INT = re.compile(r"^[+-]?\d+$")
+_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$|^[+-]?inf$", re.IGNORECASE)
+_DIST = re.compile(r"^\s*([a-z_]+)\s*\((.*)\)\s*$", re.IGNORECASE)
+DISTRIBUTIONS = {"normal": ("mu", "sigma"), "uniform": ("a", "b")}
+
+
+def parse_value(text: str) -> Any:
+    """One list item: an int, a float, ``true``/``false``, or a (possibly quoted) string."""
+    s = text.strip()
+    if len(s) >= 2 and s[0] == s[-1] and s[0] in "'\"":
+        return s[1:-1]
+    if s.lower() in ("true", "false"):
+        return s.lower() == "true"
+    if _INT.match(s):
+        return int(s)
+    if _FLOAT.match(s):
+        return float(s)
+    return s
+
+
+def _number(text: str, what: str, key: str) -> float:
+    v = parse_value(text)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise SweepError(f"--set {key}: {what} must be a number (got {text.strip()!r})",
+                         fix="e.g. --set chassis.mass_kg=1200:1800:100")
+    return v
+
+
+def parse_spec(key: str, spec: Any) -> Param:
+    """Parse the SPEC of ``key`` (a string, or from a sweep file also a list or a single value)."""
+    if not key or any(not part for part in key.split(".")):
+        raise SweepError(f"--set needs KEY=SPEC with a dotted key (got {key!r})",
+                         fix="e.g. --set chassis.mass_kg=1200,1400")
+    if isinstance(spec, list):
+        if not spec:
+            raise SweepError(f"{key}: empty list of values", fix="give at least one value")
+        return Param(key, "list", tuple(spec), text=json.dumps(spec))
+    if not isinstance(spec, str):
+        return Param(key, "list", (spec,), text=json.dumps(spec))
+    text = spec.strip()
+    if not text:
+        raise SweepError(f"--set {key}: empty SPEC", fix="give a list a,b,c, a range start:stop:step, "
+                         "normal(mu,sigma) or uniform(a,b)")
+    m = _DIST.match(text)
+    if m:
+        name = m.group(1).lower()
+        if name not in DISTRIBUTIONS:
+            hint = did_you_mean(name, DISTRIBUTIONS)
+            raise SweepError(f"--set {key}: unknown distribution {name!r}",
+                             fix=(hint + " " if hint else "") + "use normal(mu,sigma) or uniform(a,b)")
+        parts = [p for p in m.group(2).split(",")]
+        names = DISTRIBUTIONS[name]
+        if len(parts) != len(names) or any(not p.strip() for p in parts):
+            raise SweepError(f"--set {key}: {name} takes {len(names)} parameters ({', '.join(names)}), "
+                             f"got {text!r}", fix=f"e.g. {name}(1500,50)")
+        a, b = (float(_number(p, f"{name} parameter {n}", key)) for p, n in zip(parts, names))
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise SweepError(f"--set {key}: {name} parameters must be finite (got {text!r})")
+        if name == "normal" and not b > 0:
+            raise SweepError(f"--set {key}: normal(mu,sigma) needs sigma > 0 (got {b:g})")
+        if name == "uniform" and not a < b:
+            raise SweepError(f"--set {key}: uniform(a,b) needs a < b (got {a:g}, {b:g})")
+        return Param(key, name, args=(a, b), text=text)
+    if ":" in text and not (text[0] in "'\"" and text[-1] == text[0]):
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise SweepError(f"--set {key}: a range is start:stop:step (got {text!r})", fix="e.g. 1200:1800:100")
+        start, stop, step = (_number(p, w, key) for p, w in zip(parts, ("start", "stop", "step")))
+        return Param(key, "range", tuple(_range(key, start, stop, step)), text=text)
+    items = text.split(",")
+    if any(not s.strip() for s in items):
+        raise SweepError(f"--set {key}: empty item in the list {text!r}", fix="e.g. 1200,1400,1600")
+    return Param(key, "list", tuple(parse_value(s) for s in items), text=text)
+
+
+def distinct_values(values: Sequence[Any]) -> tuple[list[Any], list[int]]:
+    """The distinct ``values`` in the order they first appear, and the index of each value among
+    them. Values of different types are different (``1``, ``1.0`` and ``true``). One dictionary
+    lookup a value; values that cannot be hashed (a TOML array or table) are compared one by one."""
+    out: list[Any] = []
+    index: list[int] = []
+    seen: dict[tuple[type, Any], int] = {}
+    for v in values:
+        key = (type(v), v)
+        try:
+            j = seen.get(key)
+        except TypeError:  # unhashable
+            j = next((i for i, w in enumerate(out) if type(w) is type(v) and w == v), None)
+            key = None
+        if j is None:
+            j = len(out)
+            out.append(v)
+            if key is not None:
+                seen[key] = j
+        index.append(j)
+    return out, index
+
+
+def _range(key: str, start: float, stop: float, step: float) -> list[Any]:
+    if step == 0 or not all(math.isfinite(x) for x in (start, stop, step)):
+        raise SweepError(f"--set {key}: range step must be a finite non-zero number (got {step:g})")
+    count = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
+    if count < 1:
+        raise SweepError(f"--set {key}: empty range {start:g}:{stop:g}:{step:g}",
+                         fix="stop must lie beyond start in the direction of step")
+    if count > MAX_VARIANTS:
+        raise SweepError(f"--set {key}: range has {count} values", fix="use a larger step")
+    if all(isinstance(x, int) for x in (start, stop, step)):
+        return [start + i * step for i in range(count)]
+    return [float(start + i * step) for i in range(count)]
+
+
+def parse_set(item: str) -> Param:
+    """Parse one ``--set KEY=SPEC``."""
+    key, eq, spec = item.partition("=")
+    if not eq:
+        raise SweepError(f"--set needs KEY=SPEC (got {item!r})", fix="e.g. --set chassis.mass_kg=1200:1800:100")
+    return parse_spec(key.strip(), spec)
+
+
+# --------------------------------------------------------------------------------------------
+# Sweep definition and the variant table
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    vehicle: str
+    cycles: tuple[str, ...]
+    params: tuple[Param, ...]
+    mode: str = "grid"
+    samples: int | None = None
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise SweepError(f"unknown combination {self.mode!r}", fix=f"use one of {', '.join(MODES)}")
+        keys = [p.key for p in self.params]
+        dup = next((k for k in keys if keys.count(k) > 1), None)
+        if dup:
+            raise SweepError(f"--set {dup} given twice", fix="give each key once")
+        if not self.cycles:
+            raise SweepError("no cycle given", fix="e.g. qsim sweep compact_bev udds --set …")
+        if self.mode == "sample":
+            if self.samples is None or self.samples < 1:
+                raise SweepError("--sample needs a number of variants >= 1")
+        elif self.samples is not None:
+            raise SweepError("--sample N cannot be combined with --zip or --grid", fix="choose one combination")
+        for p in self.params:
+            if p.is_distribution and self.mode != "sample":
+                raise SweepError(f"--set {p.key}={p.text} is a distribution: it needs --sample N",
+                                 fix="add --sample 1000, or give a list or range")
+        if self.mode == "zip":
+            lens = {p.key: len(p.values) for p in self.params}
+            if len(set(lens.values())) > 1:
+                desc = ", ".join(f"{k} has {n}" for k, n in lens.items())
+                raise SweepError(f"--zip needs the same number of values for every key ({desc})",
+                                 fix="give lists of equal length, or use --grid")
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(p.key for p in self.params)
+
+    def n_variants(self) -> int:
+        if not self.params:
+            return 1
+        if self.mode == "grid":
+            return math.prod(len(p.levels()[0]) for p in self.params)
+        if self.mode == "zip":
+            return len(self.params[0].values)
+        return int(self.samples)
+
+    def describe(self) -> dict[str, Any]:
+        return {"vehicle": self.vehicle, "cycles": list(self.cycles), "mode": self.mode,
+                "samples": self.samples, "seed": self.seed,
+                "set": {p.key: (p.text or p.canonical()[2]) for p in self.params}}
+
+
+def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
+    """Distinct values per key and the variants as value indices, shape ``(N, K)``."""
+    n = spec.n_variants()
+    if n > MAX_VARIANTS:
+        raise SweepError(f"the sweep has {n:,} variants (more than {MAX_VARIANTS:,})",
+                         fix="use fewer values, --zip or --sample N")
+    k = len(spec.params)
+    if k == 0:
+        return [], np.zeros((1, 0), dtype=np.int64)
+    levels = [p.levels() for p in spec.params]
+    if spec.mode == "grid":  # (a value given twice is one value)
+        sizes = [len(v) for v, _ in levels]
+        codes = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(s) for s in sizes], indexing="ij")], axis=1)
+        return [v for v, _ in levels], codes.astype(np.int64)
+    if spec.mode == "zip":  # the i-th value of every key, repeated values included
+        return [v for v, _ in levels], np.array([i for _, i in levels], dtype=np.int64).T
+    rng = np.random.default_rng(spec.seed)
+    values, cols = [], []
+    for p in spec.params:
+        u = (rng.permutation(n) + rng.random(n)) / n  # one point per stratum, in random order
+        if p.kind == "normal":
+            from scipy.special import ndtri
+
+            values.append([float(x) for x in p.args[0] + p.args[1] * ndtri(u)])
+            cols.append(np.arange(n))
+        elif p.kind == "uniform":
+            values.append([float(x) for x in p.args[0] + (p.args[1] - p.args[0]) * u])
+            cols.append(np.arange(n))
+        else:  # the distinct values, each as likely
+            v = p.levels()[0]
+            values.append(v)
+            cols.append(np.minimum((u * len(v)).astype(np.int64), len(v) - 1))
+    return values, np.stack(cols, axis=1).astype(np.int64)
+
+
+def load_sweep_file(path: str | Path) -> dict[str, Any]:
+    """Read a sweep TOML file (see docs/sweeps.md) into keyword arguments of :class:`SweepSpec`
+    (``set`` as a list of :class:`Param`)."""
+    p = Path(path)
+    label = str(p)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SweepError("no such sweep file", file=label, fix="check the path") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"cannot read the sweep file ({exc})", file=label) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
+    known = ("vehicle", "cycles", "combine", "samples", "seed", "set")
+    for k in data:
+        if k not in known:
+            hint = did_you_mean(k, known)
+            raise SweepError(f"unknown key {k}", file=label, fix=hint or f"known keys: {', '.join(known)}")
+    cycles = data.get("cycles", [])
+    if isinstance(cycles, str):
+        cycles = [c.strip() for c in cycles.split(",") if c.strip()]
+    out: dict[str, Any] = {"vehicle": data.get("vehicle"), "cycles": tuple(cycles),
+                           "mode": data.get("combine", "grid"), "samples": data.get("samples"),
+                           "seed": int(data.get("seed", 0))}
+    params = []
+
+    def walk(prefix: str, node: dict) -> None:
+        for k, v in node.items():
+            if isinstance(v, dict):
+                walk(f"{prefix}{k}.", v)
+            else:
+                try:
+                    params.append(parse_spec(prefix + k, v))
+                except QsimError as exc:
+                    raise SweepError(exc.what, file=label, fix=exc.fix) from None
+
+    walk("", data.get("set", {}))
+    out["set"] = params
+    return out
+
