@@ -105,17 +105,17 @@ def gear_chooser():
 
 def bev_totals():
     """The compiled totals of stacked battery-electric variants (:mod:`qsim.kernels.bev`, for
-    :func:`qsim.sweeps.variants.evaluate_group`), or ``None`` for the array passes. The same switch."""
+    :func:`qsim.sweeps.groups.evaluate_group`), or ``None`` for the array passes. The same switch."""
     return _module("bev")
 
 
-def for_sweep(n_intervals: int, series: bool = False) -> str:
+def for_sweep(n_intervals: int, least: int | None = None) -> str:
     """The solver a sweep of ``n_intervals`` variant-intervals (variants × cycle intervals) uses:
-    ``"numba"`` or ``"numpy"`` (see the module docstring); ``series``: of a series hybrid (whose
-    threshold is :data:`AUTO_MIN_INTERVALS_SERIES`)."""
+    ``"numba"`` or ``"numpy"`` (see the module docstring); ``least``: the powertrain's own threshold
+    in ``auto`` mode (its declaration's ``sweep_auto_min_intervals``; None: :data:`AUTO_MIN_INTERVALS`)."""
     m = mode()
     if m == "auto":
-        least = AUTO_MIN_INTERVALS_SERIES if series else AUTO_MIN_INTERVALS
+        least = AUTO_MIN_INTERVALS if least is None else least
         return "numba" if n_intervals >= least and available() else "numpy"
     return m
 

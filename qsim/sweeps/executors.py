@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from qsim.core.errors import QsimError
+from qsim.kernels import allocator
 
 Task = tuple[int, int]
 
@@ -64,6 +65,7 @@ _WORKER_CTX: Any = None
 def _init_worker(ctx: Any, parent_pid: int | None = None) -> None:
     global _WORKER_CTX
     _WORKER_CTX = ctx
+    allocator.tune()  # a worker is a process of its own: the same heap settings as the qsim command
     if parent_pid is not None and os.name == "posix":
         threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True, name="qsim-parent-watch").start()
 
