@@ -9,6 +9,7 @@ when every stage balances its own power in = power out + loss.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,8 +60,9 @@ class Audit:
     throughput_j: float | F64
 
 
-def integrate(power_w: F64, dt_s: F64) -> F64 | float:
-    """Energy ``Σ_k P_k·Δt_k`` over the last (time) axis, per leading index (J).
+def integrate(power_w: F64 | NDArray[np.bool_], dt_s: F64) -> F64 | float:
+    """Energy ``Σ_k P_k·Δt_k`` over the last (time) axis, per leading index (J); a mask integrates
+    to the time it is set (s).
 
     With one time grid for every row (``dt_s`` of shape ``(T,)``) this is a matrix–vector product,
     one pass over the data instead of a product array and its sum (≈ 5× faster on a cycle); the
@@ -68,7 +70,8 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
     """
     if (type(power_w) is np.ndarray and power_w.ndim == 1 and power_w.dtype == np.float64
             and type(dt_s) is np.ndarray and dt_s.shape == power_w.shape):  # one run's line
-        return power_w @ dt_s
+        one: F64 | float = power_w @ dt_s  # (a float64 scalar for these 1-D arrays)
+        return one
     p = np.asarray(power_w, dtype=float)
     dt = np.asarray(dt_s, dtype=float)
     if dt.ndim == 2 and dt.shape[0] == 1 and p.ndim >= 2:  # stacked variants on one time grid, (1, T)
@@ -79,14 +82,17 @@ def integrate(power_w: F64, dt_s: F64) -> F64 | float:
         if any(spread):  # a line broadcast along variants (a constant load): integrate its one row
             core = p[tuple(0 if b else slice(None) for b in spread)]
             kept = [1 if b else n for n, b in zip(lead, spread)]
-            return np.broadcast_to(np.reshape(core @ dt, kept), lead).copy()
-        return p @ dt
-    return np.sum(p * dt, axis=-1)
+            spread_rows: F64 = np.broadcast_to(np.reshape(core @ dt, kept), lead).copy()
+            return spread_rows
+        rows: F64 = p @ dt
+        return rows
+    summed: F64 | float = np.sum(p * dt, axis=-1)
+    return summed
 
 
-def sum_lines(energy: dict[str, float | F64], lines) -> float | F64:
+def sum_lines(energy: Mapping[str, float | F64], lines: Iterable[str]) -> float | F64:
     """The sum of those ``lines`` present in ``energy``, in the order given (0.0 when none is)."""
-    total = 0.0
+    total: float | F64 = 0.0
     for k in lines:
         if k in energy:
             total = total + energy[k]

@@ -20,4 +20,5 @@ F64 = NDArray[np.float64]
 
 def evaluate(vehicle: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -> Flows:
     """Run the backward chain for ``vehicle`` over the operating points ``iv``."""
-    return registry.of(vehicle).evaluate(vehicle, iv, soc_init)
+    flows: Flows = registry.of(vehicle).evaluate(vehicle, iv, soc_init)  # (the registry's hooks return Any)
+    return flows

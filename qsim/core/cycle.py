@@ -90,7 +90,8 @@ class Intervals:
 
     @property
     def n(self) -> int:
-        return self.dt_s.shape[-1]
+        n: int = self.dt_s.shape[-1]
+        return n
 
 
 def discretise(cycle: Cycle) -> Intervals:
@@ -231,7 +232,13 @@ def concatenate(cycles: list[Cycle]) -> Cycle:
     """
     if len(cycles) == 1:
         return cycles[0]
-    times, speeds, grades, elevs, winds, gears, phases = [], [], [], [], [], [], []
+    times: list[F64] = []
+    speeds: list[F64] = []
+    grades: list[F64] = []
+    elevs: list[F64] = []
+    winds: list[F64] = []
+    gears: list[NDArray[np.int64]] = []
+    phases: list[str] = []
     offset = 0.0
     elev_offset = 0.0
     has_elev = any(c.elevation_m is not None for c in cycles)

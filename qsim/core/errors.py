@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 
 
@@ -55,7 +56,8 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str | None:
     return f"did you mean '{close[0]}'?" if close else None
 
 
-def read_text_file(path, error: type[QsimError], kind: str, example: str) -> tuple[str, bytes]:
+def read_text_file(path: str | os.PathLike[str], error: type[QsimError], kind: str,
+                   example: str) -> tuple[str, bytes]:
     """Read a UTF-8 text input file, or raise ``error`` naming the file and the fix.
 
     ``kind`` names the expected file ("CSV", "TOML"), ``example`` what a good one looks like.

@@ -23,27 +23,33 @@ would read as the seconds the trace spent creeping over that metre.)
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from qsim.core.chain import evaluate
 from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle, Intervals, discretise, with_speed
+from qsim.core.vehicle import Vehicle
+
+F64 = NDArray[np.float64]
 
 PASSES = 3
 POINTS = 17
 
 
-def _cumulative_distance(t: np.ndarray, v: np.ndarray) -> np.ndarray:
+def _cumulative_distance(t: F64, v: F64) -> F64:
     return np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
 
 
-def follow(vehicle, cycle: Cycle, flows: Flows, soc_init) -> tuple[Cycle, Flows, dict[str, float]]:
+def follow(vehicle: Vehicle, cycle: Cycle, flows: Flows,
+           soc_init: float | None) -> tuple[Cycle, Flows, dict[str, Any]]:
     iv = flows.intervals
     missed = np.asarray(flows.limits.missed)
     v_target = cycle.speed_mps
     v = v_target.copy()
-    soc_start = None
+    soc_start: F64 | None = None
     if flows.battery is not None:
         soc0 = float(flows.battery.soc_start)
         soc_start = np.concatenate(([soc0], np.asarray(flows.battery.soc)[:-1]))
@@ -100,16 +106,17 @@ def follow(vehicle, cycle: Cycle, flows: Flows, soc_init) -> tuple[Cycle, Flows,
     lim = flows.limits
     first = lim.limiting  # (a property: computed once here, not once per name)
     counts = {name: int(np.count_nonzero(first == k)) for k, name in enumerate(lim.names)}
-    info = {"distance_lost_m": float(d_p[-1] - d_a[-1]), "time_lost_s": float(max(lag.max(), 0.0)),
+    info: dict[str, Any] = {"distance_lost_m": float(d_p[-1] - d_a[-1]), "time_lost_s": float(max(lag.max(), 0.0)),
             "achieved_distance_m": float(d_a[-1]),
             # the trace-miss figures describe the prescribed trace, which the vehicle could not follow
             "trace_miss_s": float(np.sum(iv.dt_s[slower])),
             "trace_miss_intervals": int(np.count_nonzero(slower)),
-            "trace_miss_limit": max(counts, key=counts.get) if missed.any() else None}
+            "trace_miss_limit": max(counts, key=counts.__getitem__) if missed.any() else None}
     return achieved, new_flows, info
 
 
-def _feasible(vehicle, iv: Intervals, i: int, v0: float, v_end: np.ndarray, soc_start) -> np.ndarray:
+def _feasible(vehicle: Vehicle, iv: Intervals, i: int, v0: float, v_end: F64,
+              soc_start: F64 | None) -> NDArray[np.bool_]:
     """Whether interval ``i`` driven from ``v0`` to each candidate end speed is within all limits."""
     col = v_end[:, None]
     dt = iv.dt_s[i]

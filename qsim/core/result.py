@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from qsim._version import __version__
 from qsim.core.audit import GROUPS, SINKS, Audit, integrate, sum_lines
 from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle
 from qsim.powertrains import registry
-from qsim.core.vehicle import Vehicle
+from qsim.core.vehicle import Vehicle, required
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
-def _f(x) -> float:
+def _f(x: ArrayLike) -> float:
     return float(np.asarray(x))
 
 
@@ -27,7 +31,7 @@ class Result:
     flows: Flows
     audit: Audit
     options: dict[str, Any] = field(default_factory=dict)
-    follow: dict[str, float] | None = None
+    follow: dict[str, Any] | None = None  # follow mode's figures (qsim.core.follow)
 
     # ---------------------------------------------------------------- totals
     def losses(self) -> dict[str, float]:
@@ -45,8 +49,9 @@ class Result:
         fuel_g = fuel_l = co2_g = 0.0
         if fl.engine is not None:
             fuel_g = _f(integrate(fl.engine.fuel_rate_gps, iv.dt_s))
-            fuel_l = fuel_g / 1000.0 / veh.engine.density_kgpl
-            co2_g = fuel_g * veh.engine.co2_gpg
+            engine = required(veh, veh.engine, "engine")  # (it has an engine flow)
+            fuel_l = fuel_g / 1000.0 / engine.density_kgpl
+            co2_g = fuel_g * engine.co2_gpg
         battery_j = battery_terminal_j = 0.0
         soc_start = soc_end = None
         regen_j = 0.0
@@ -71,7 +76,7 @@ class Result:
             worst_w = _f(shortfall[worst])
             first = lim.limiting  # (a property: computed once here, not once per name)
             counts = {n: int(np.count_nonzero(first == i)) for i, n in enumerate(lim.names)}
-            limiting = max(counts, key=counts.get)
+            limiting = max(counts, key=counts.__getitem__)
         losses = self.losses()
         out: dict[str, Any] = {
             "qsim_version": __version__,
@@ -117,11 +122,11 @@ class Result:
         return out
 
     # ---------------------------------------------------------------- time series
-    def timeseries_arrays(self) -> dict[str, np.ndarray]:
+    def timeseries_arrays(self) -> dict[str, NDArray[Any]]:
         """One row per interval, SI column names (see the README's glossary)."""
         fl = self.flows
         iv = fl.intervals
-        cols: dict[str, np.ndarray] = {
+        cols: dict[str, NDArray[Any]] = {
             "time_s": iv.time_s, "dt_s": iv.dt_s, "speed_mps": iv.speed_mps, "accel_mps2": iv.accel_mps2,
             "grade_rad": iv.grade_rad, "wind_mps": iv.wind_mps,
             "tractive_force_n": fl.road.total_force_n, "wheel_torque_nm": fl.wheel.torque_nm,
@@ -152,7 +157,7 @@ class Result:
         return {k: np.broadcast_to(np.asarray(v), (n,)).copy() if np.ndim(v) <= 1 else np.asarray(v)
                 for k, v in cols.items()}
 
-    def timeseries(self):
+    def timeseries(self) -> pd.DataFrame:
         """The time series as a pandas DataFrame (imports pandas)."""
         import pandas as pd
 

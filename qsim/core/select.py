@@ -8,10 +8,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance  # (typeshed only: no runtime module)
+
+T = TypeVar("T", bound="DataclassInstance")
 
 _FIELDS: dict[type, tuple[tuple[str, ...], bool]] = {}
 
@@ -26,7 +33,7 @@ def _layout(cls: type) -> tuple[tuple[str, ...], bool]:
     return got
 
 
-def with_fields(obj, **changes):
+def with_fields(obj: T, **changes: Any) -> T:
     """``dataclasses.replace(obj, **changes)`` for a flow or parameter dataclass, filled directly
     where its class allows it (:func:`_layout`): several times faster than its ``__init__``."""
     if not _layout(type(obj))[1]:
@@ -37,7 +44,7 @@ def with_fields(obj, **changes):
     return new
 
 
-def take(flows, index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple:
+def take(flows: Sequence[DataclassInstance | None], index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple[Any, ...]:
     """Copies of the dataclasses ``flows`` (a sequence; ``None`` entries pass through) with each array
     field reduced to the candidates in ``index``.
 
@@ -48,15 +55,15 @@ def take(flows, index: NDArray[np.intp], shape: tuple[int, ...]) -> tuple:
     """
     nd = len(shape)
     rest = math.prod(shape[1:])
-    flat = None
-    done: dict[int, np.ndarray] = {}
-    out = []
+    flat: NDArray[np.intp] | None = None
+    done: dict[int, NDArray[Any]] = {}
+    out: list[DataclassInstance | None] = []
     for flow in flows:
         if flow is None:
             out.append(None)
             continue
         names = _layout(type(flow))[0]
-        values = {}
+        values: dict[str, object] = {}
         for name in names:
             v = getattr(flow, name)
             if not isinstance(v, np.ndarray) or v.ndim < nd:

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numpy.typing import NDArray
 
 F64 = NDArray[np.float64]
 
 
-def solve_increasing(f, target: F64, lo: F64, hi: F64, iters: int = 50, rtol: float = 1e-12) -> F64:
+def solve_increasing(f: Callable[[F64], F64], target: F64, lo: F64, hi: F64, iters: int = 50, rtol: float = 1e-12) -> F64:
     """``x`` in ``[lo, hi]`` with ``f(x) = target`` for ``f`` increasing (vectorised secant steps,
     safeguarded by the bracket: a step leaving it is replaced by bisection). Where ``target`` lies
     outside ``[f(lo), f(hi)]`` the nearer end is returned."""

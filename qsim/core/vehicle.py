@@ -6,11 +6,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from qsim.battery.rint import RintParams
+from qsim.core.errors import VehicleError
 from qsim.stages.accessories import AccessoryParams
 from qsim.stages.brakes import BrakeParams
 from qsim.stages.driveline import GearStageParams
@@ -26,6 +27,8 @@ if TYPE_CHECKING:  # type names only: a battery-electric run never loads the eng
     from qsim.stages.auxiliaries import AuxParams
     from qsim.stages.engine import EngineParams
     from qsim.stages.genset import GensetParams
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -64,3 +67,13 @@ class Vehicle:
     @property
     def test_mass_kg(self) -> float:
         return float(self.road.mass_kg)
+
+
+def required(vehicle: Vehicle, part: T | None, section: str) -> T:
+    """``part``, one of ``vehicle``'s optional components, which its powertrain needs: the vehicle
+    file's validation sees to it (:func:`qsim.powertrains.registry.check_sections`), so this only
+    fails for a Vehicle built or replaced by hand without it."""
+    if part is None:
+        raise VehicleError(f"a '{vehicle.powertrain}' vehicle needs a [{section}] section; {vehicle.name} has none",
+                           file=vehicle.source or None, fix=f"add [{section}] to the vehicle file")
+    return part
