@@ -19,11 +19,15 @@ discriminant.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
+
+F64 = NDArray[np.float64]
 
 
-def rint_current_a(e_v, r_ohm, power_w):
+def rint_current_a(e_v: F64, r_ohm: F64 | float, power_w: F64) -> tuple[F64, F64]:
     """``(current, discriminant)`` for the terminal power ``power_w`` from ``e_v`` behind ``r_ohm``
-    (scalars or arrays, broadcast): ``2P / (E + √max(E² − 4RP, 0))`` and ``E² − 4RP``.
+    (scalars or arrays, broadcast): ``2P / (E + √max(E² − 4RP, 0))`` and ``E² − 4RP``. (Annotated
+    for the array callers; the compiled kernel's scalar calls are numba's, which reads no annotations.)
 
     A negative discriminant means no current delivers ``P``; the current returned there is
     ``2P/E`` (the root at a zero discriminant continued), which callers replace or penalise.

@@ -206,7 +206,8 @@ def ocv_table(soc_pts: F64, ocv_pts: F64, r0_ohm: float, capacity_ah: float, sou
     return CellTable(grid, ocv, r, r.copy(), capacity_ah, 1.0, source)
 
 
-def _prepare(log, soc_init, capacity_ah, ocv, min_rest_s, soc_margin):
+def _prepare(log: CyclerLog, soc_init: float, capacity_ah: float | None, ocv: tuple[F64, F64] | None,
+             min_rest_s: float, soc_margin: float) -> tuple[_Window, CellTable, NDArray[np.bool_], F64]:
     w = _window(log, soc_init, capacity_ah, min_rest_s)
     if ocv is None:
         ocv = _rest_points(w, soc_init, min_rest_s)
@@ -238,12 +239,14 @@ def fit_rc(log: CyclerLog, n_branches: int = 2, soc_init: float = 1.0, capacity_
 
     def design(log_tau: F64) -> F64:
         cols = [w.current] + [first_order_response(w.current, w.dt, float(np.exp(lt))) for lt in log_tau]
-        return np.stack(cols, axis=1)[mask]
+        a: F64 = np.stack(cols, axis=1)[mask]
+        return a
 
     def residual(log_tau: F64) -> F64:
         a = design(log_tau)
         coef, _ = nnls(a, y)
-        return a @ coef - y
+        r: F64 = a @ coef - y
+        return r
 
     rint_r0, rint_rmse = _rint_fit(w.current[mask], y)
     if n_branches:
@@ -295,7 +298,8 @@ def fit_kibam(log: CyclerLog, soc_init: float = 1.0, capacity_ah: float | None =
     def residual(x: F64) -> F64:
         y = target(x)
         coef, _ = nnls(i_fit, y)
-        return i_fit @ coef - y
+        r: F64 = i_fit @ coef - y
+        return r
 
     x0 = np.array([np.log(c_init / (1.0 - c_init)), np.log(k_init_per_s)])
     sol = least_squares(residual, x0)

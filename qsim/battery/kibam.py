@@ -91,10 +91,12 @@ class KibamFlow(BatteryFlow):
 def _delta_init(p: KibamParams, soc0: F64, available_soc_init: ArrayLike | None) -> F64:
     if available_soc_init is None:
         return np.zeros_like(soc0)
-    return (soc0 - np.asarray(available_soc_init, dtype=float)) * p.rint.capacity_c / (1.0 - p.c)
+    delta: F64 = (soc0 - np.asarray(available_soc_init, dtype=float)) * p.rint.capacity_c / (1.0 - p.c)
+    return delta
 
 
-def _wells(p: KibamParams, current: F64, dt: F64, soc0: F64, delta0: F64, charging: NDArray[np.bool_]):
+def _wells(p: KibamParams, current: F64, dt: F64, soc0: F64, delta0: F64,
+           charging: NDArray[np.bool_]) -> tuple[F64, F64, F64, F64, F64]:
     """Charge drawn, SOC (end, mean), head difference (end, interval mean) for a current array."""
     q = p.rint.capacity_c
     c, k = p.c, p.k_per_s

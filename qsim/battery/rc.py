@@ -164,20 +164,23 @@ def first_order_response(u: ArrayLike, dt_s: ArrayLike, tau_s: float, gain: floa
     if dt.size and np.all(dt == dt.flat[0]):
         from scipy.signal import lfilter  # only needed here
 
-        a = float(np.exp(-dt.flat[0] / tau_s))
+        pole = float(np.exp(-dt.flat[0] / tau_s))
         b = gain * float(-np.expm1(-dt.flat[0] / tau_s))
-        return lfilter([b], [1.0, -a], u, axis=-1, zi=(a * x0)[..., None])[0]
+        filtered: F64 = lfilter([b], [1.0, -pole], u, axis=-1, zi=(pole * x0)[..., None])[0]
+        return filtered
     a, g = decay_factors(dt, tau_s)
     big_a, big_b = affine_scan(a, gain * (1.0 - a) * u)
-    return big_b + big_a * x0[..., None]
+    x: F64 = big_b + big_a * x0[..., None]
+    return x
 
 
-def _branch_states(p: RCParams, current: F64, dt: F64, v_init: Sequence[ArrayLike]):
+def _branch_states(p: RCParams, current: F64, dt: F64,
+                   v_init: Sequence[ArrayLike]) -> list[tuple[float, float, F64, F64, F64, F64]]:
     """Per branch: pack R, τ, decay a, mean weight g, start and end voltages of each interval.
 
     A branch without resistance carries no voltage (its ``v_rc_init`` is ignored).
     """
-    out = []
+    out: list[tuple[float, float, F64, F64, F64, F64]] = []
     for r, tau, v0 in zip(p.branch_r_ohm, p.tau_s, v_init):
         if r <= 0.0:
             z = np.zeros(np.broadcast_shapes(current.shape, dt.shape))
@@ -191,7 +194,7 @@ def _branch_states(p: RCParams, current: F64, dt: F64, v_init: Sequence[ArrayLik
     return out
 
 
-def _soc_path(p: RCParams, current: F64, dt: F64, soc0: F64, charging: NDArray[np.bool_]):
+def _soc_path(p: RCParams, current: F64, dt: F64, soc0: F64, charging: NDArray[np.bool_]) -> tuple[F64, F64, F64]:
     q = p.rint.capacity_c
     dq = np.where(charging, p.rint.eta_c, 1.0) * current * dt
     soc_end = (soc0[..., None] if soc0.ndim else soc0) - np.cumsum(dq, axis=-1) / q

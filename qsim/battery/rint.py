@@ -38,7 +38,9 @@ J. Power Sources 110, 321–329.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Callable
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -52,6 +54,8 @@ F64 = NDArray[np.float64]
 #: (strong coupling of current and SOC, e.g. a 0.5 Ah module string at tens of kW) needed ~40, and
 #: the former cap of 30 returned unconverged SOC paths (3e-7 … 1.7e-6 off): now only a safeguard.
 MAX_PASSES = 200
+#: A solved SOC path: (OCV, R, current, SOC at the end, infeasible) per interval.
+SocPath = tuple[F64, F64, F64, F64, NDArray[np.bool_]]
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,8 @@ class RintParams:
     def stored_energy_j(self, soc_from: float, soc_to: float) -> float:
         """∫ OCV dQ between two SOCs (trapezoid on the table; for reporting usable energy)."""
         key = (self.cells_series, self.capacity_c, soc_from, soc_to)
+        memo: dict[tuple[float, float, float, float], float] | None
+        got: float | None
         try:  # remembered on the (immutable, shared) cell table: every vehicle built asks twice
             memo = self.cell.__dict__.setdefault("_stored_energy", {})
             got = memo.get(key)
@@ -174,7 +180,8 @@ def quadratic_current_a(e_v: F64, r_ohm: F64, power_w: F64) -> tuple[F64, NDArra
     return np.where(infeasible, e_v / (2.0 * r_ohm), current), infeasible
 
 
-def fixed_point_current_a(solve, power_w: F64, tol: float, max_iter: int) -> tuple[F64, NDArray[np.bool_]]:
+def fixed_point_current_a(solve: Callable[[F64], tuple[F64, NDArray[np.bool_]]], power_w: F64, tol: float,
+                          max_iter: int) -> tuple[F64, NDArray[np.bool_]]:
     """Iterate ``current, infeasible = solve(current)`` from zero current until the whole trajectory
     moves by less than ``tol`` (relative to its largest current) — the state-dependent models' way of
     making the current consistent with the SOC or polarisation it produces, without a loop over time."""
@@ -189,7 +196,7 @@ def fixed_point_current_a(solve, power_w: F64, tol: float, max_iter: int) -> tup
 
 
 def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
-         tol: float = 1e-10, max_iter: int = MAX_PASSES, path=None) -> BatteryFlow:
+         tol: float = 1e-10, max_iter: int = MAX_PASSES, path: SocPath | None = None) -> BatteryFlow:
     """Evaluate the Rint pack for a terminal power demand (see the module docstring).
 
     The SOC path is solved by the compiled step-by-step solver when :func:`qsim.kernels.choice.rint_solver`
@@ -256,16 +263,19 @@ def rint_soc_tracks(p: RintParams, power_w: F64, dt_s: F64, soc_reported: float,
     return reported, soc_iterated - np.cumsum(cur_iter * eff * dt_s / p.capacity_c, axis=-1)
 
 
-def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging, eff, tol: float, max_iter: int):
+def _soc_path(p: RintParams, power_w: F64, dt_s: F64, soc0: F64, charging: NDArray[np.bool_], eff: F64, tol: float,
+              max_iter: int) -> SocPath:
     """(OCV, R, current, SOC at the end, infeasible) per interval, by the compiled solver when
     :func:`qsim.kernels.choice.rint_solver` gives one, else by the array fixed point."""
     solver = kernels.rint_solver() if power_w.ndim else None
     if solver is not None:  # compiled (qsim.kernels.rint): step by step, in one sweep of the trace
-        return solver(power_w, dt_s, soc0, p._kernel_rows, p._kernel_tables, tol=tol)
+        path: SocPath = solver(power_w, dt_s, soc0, p._kernel_rows, p._kernel_tables, tol=tol)
+        return path
     return _fixed_point(p, power_w, dt_s, soc0[..., None] if soc0.ndim else soc0, charging, eff, tol, max_iter)
 
 
-def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, eff, tol: float, max_iter: int):
+def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start: F64, charging: NDArray[np.bool_], eff: F64,
+                 tol: float, max_iter: int) -> SocPath:
     """The array solver: currents from OCV, SOC by a cumulative sum, OCV again, until the currents
     are within ``tol`` of their largest value, each row on its own (see the module docstring). Pack
     scalings that are the same for every row are folded into the tables once."""
@@ -279,11 +289,12 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
         ocv_tab, r_tab = p._pack_tables
     shift = np.where(charging, 2.0, 0.0)  # the charge branch of the resistance table sits at SOC + 2
     c = eff * dt_s / q  # SOC change per ampere over each interval
-    soc_mid = None  # the first pass: every interval at its row's start SOC
-    current = None
-    moved = None  # the largest change of each row in the previous pass
+    soc_mid: F64 | None = None  # the first pass: every interval at its row's start SOC
+    current: F64 | None = None
+    moved: F64 | None = None  # the largest change of each row in the previous pass
     stacked = power_w.ndim > 1  # rows (design variants, candidates): each keeps the pass it converged at
-    finished = kept = None
+    finished: NDArray[np.bool_] | None = None
+    kept: list[NDArray[Any]] = []
     for _ in range(max_iter):
         if soc_mid is None and max_iter > 1 and np.size(soc_start) < power_w.size:
             # the tables looked up once per row (the same values the lookup of that constant
@@ -330,6 +341,8 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start, charging, ef
             finished |= fresh
         if finished.all():
             break
+    if current is None:  # (no pass ran)
+        raise ValueError(f"max_iter must be at least 1 (got {max_iter})")
     if stacked and finished is not None:
         if not finished.all():  # (max_iter reached) the last pass
             for k, x in zip(kept, (ocv, r, current, soc_end, disc)):
