@@ -52,7 +52,7 @@ LABELS = {
 
 @dataclass(frozen=True)
 class Audit:
-    power_w: dict[str, F64]  # line → power per interval (sinks and sources)
+    power_w: dict[str, F64 | float]  # line → power per interval (sinks and sources; a float where constant)
     energy_j: dict[str, float | F64]  # line → energy over the cycle
     sources_j: float | F64
     sinks_j: float | F64
@@ -60,7 +60,7 @@ class Audit:
     throughput_j: float | F64
 
 
-def integrate(power_w: F64 | NDArray[np.bool_], dt_s: F64) -> F64 | float:
+def integrate(power_w: F64 | NDArray[np.bool_] | float, dt_s: F64) -> F64 | float:
     """Energy ``Σ_k P_k·Δt_k`` over the last (time) axis, per leading index (J); a mask integrates
     to the time it is set (s).
 
@@ -99,7 +99,7 @@ def sum_lines(energy: Mapping[str, float | F64], lines: Iterable[str]) -> float 
     return total
 
 
-def audit(power_w: dict[str, F64], dt_s: F64) -> Audit:
+def audit(power_w: dict[str, F64 | float], dt_s: F64) -> Audit:
     """Integrate each line and close the balance."""
     energy = {k: integrate(v, dt_s) for k, v in power_w.items()}
     stored = power_w.get("battery_stored")
@@ -107,7 +107,7 @@ def audit(power_w: dict[str, F64], dt_s: F64) -> Audit:
 
 
 def balance(energy: dict[str, float | F64], stored_magnitude_j: float | F64 | None = None,
-          power_w: dict[str, F64] | None = None) -> Audit:
+          power_w: dict[str, F64 | float] | None = None) -> Audit:
     """The balance of the lines' energies: sources, sinks, residual, and the throughput (fuel plus
     ``stored_magnitude_j``, the integral of the battery's |stored power|, where there is a battery)."""
     sources = sum_lines(energy, SOURCES)

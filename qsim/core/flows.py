@@ -58,7 +58,7 @@ class Flows:
     gear: NDArray[np.int64]
     accessories: AccessoryFlow
     limits: Limits
-    power_w: dict[str, F64] = field(default_factory=dict)
+    power_w: dict[str, F64 | float] = field(default_factory=dict)  # the audit's lines (a float where constant)
     motor: MotorFlow | None = None
     battery: BatteryFlow | None = None
     engine: EngineFlow | None = None

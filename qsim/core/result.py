@@ -126,7 +126,7 @@ class Result:
         """One row per interval, SI column names (see the README's glossary)."""
         fl = self.flows
         iv = fl.intervals
-        cols: dict[str, NDArray[Any]] = {
+        cols: dict[str, NDArray[Any] | float] = {
             "time_s": iv.time_s, "dt_s": iv.dt_s, "speed_mps": iv.speed_mps, "accel_mps2": iv.accel_mps2,
             "grade_rad": iv.grade_rad, "wind_mps": iv.wind_mps,
             "tractive_force_n": fl.road.total_force_n, "wheel_torque_nm": fl.wheel.torque_nm,

@@ -24,7 +24,7 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     acc, aux, bus_w = side.accessories, side.auxiliaries, side.bus_power_w
     bat = battery_flow(veh, bus_w, iv.dt_s, soc_init)
     limits = limits_bev(wh, mf, bat)
-    power = {
+    power: dict[str, F64 | float] = {
         "aero": rl.aero_power_w, "rolling": rl.rolling_power_w, "grade": rl.grade_power_w,
         "kinetic": rl.inertia_power_w, "friction_brakes": br.friction_loss_w, "final_drive": fd.loss_w,
         "gearbox": gb.loss_w, "motor": mf.loss_w, "accessories": acc.load_w,

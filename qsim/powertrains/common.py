@@ -8,31 +8,34 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from qsim.battery.rint import BatteryFlow, rint
+from qsim.battery.rint import BatteryFlow, SocPath, rint
 from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.select import take, with_fields
-from qsim.core.vehicle import Vehicle
+from qsim.core.vehicle import Vehicle, required
 from qsim.stages import accessories as acc_stage
 from qsim.stages import auxiliaries as aux_stage
 from qsim.stages import brakes as brake_stage
 from qsim.stages import gearbox as gearbox_stage
 from qsim.stages import motor as motor_stage
-from qsim.stages.driveline import GearFlow, gear_stage, wheel_torque_limit
-from qsim.stages.roadload import RoadLoad, road_load
+from qsim.stages.driveline import GearFlow, GearStageParams, gear_stage, wheel_torque_limit
+from qsim.stages.roadload import RoadLoad, RoadLoadParams, road_load
 from qsim.stages.wheel import WheelFlow, wheel
 
 F64 = NDArray[np.float64]
+#: The per-gear parameters: gear ratio, road-load params, gearbox params.
+GearParams = tuple[F64, RoadLoadParams, GearStageParams]
 
 
-def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init, path=None) -> BatteryFlow:
+def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init: float | F64,
+                 path: SocPath | None = None) -> BatteryFlow:
     """The vehicle's battery model (``rint``, ``rc`` or ``kibam``) for a terminal power demand
     (``path``: the Rint pack's SOC solution for it, when already solved; :func:`qsim.battery.rint.rint`)."""
     model = veh.battery_model
     if model is None:
-        return rint(veh.battery, power_w, dt_s, soc_init, path=path)
+        return rint(required(veh, veh.battery, "battery"), power_w, dt_s, soc_init, path=path)
     from qsim.battery.kibam import KibamParams, kibam
     from qsim.battery.rc import RCParams, rc
 
@@ -43,7 +46,7 @@ def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init, path=None) -> 
     raise OptionError(f"unknown battery model {type(model).__name__}")
 
 
-def candidates(veh: Vehicle, iv: Intervals, axis: bool = True):
+def candidates(veh: Vehicle, iv: Intervals, axis: bool = True) -> GearParams:
     """Per-gear parameters on a leading candidate axis: (gear ratios, road params, gearbox params).
 
     The candidate axis is axis 0 of every flow; the operating points keep their own shape
@@ -53,7 +56,7 @@ def candidates(veh: Vehicle, iv: Intervals, axis: bool = True):
     """
     nd = np.ndim(iv.speed_mps) if axis else -1
     # remembered on the vehicle (immutable) per layout: the same for every run of it
-    memo = veh.__dict__.setdefault("_candidates", {})
+    memo: dict[int, GearParams] = veh.__dict__.setdefault("_candidates", {})
     got = memo.get(nd)
     if got is None:
         shape = (veh.gear_ratios.size,) + (1,) * nd if axis else ()
@@ -65,7 +68,7 @@ def candidates(veh: Vehicle, iv: Intervals, axis: bool = True):
     return got
 
 
-def in_gear(veh: Vehicle, gear_index: NDArray[np.intp]):
+def in_gear(veh: Vehicle, gear_index: NDArray[np.intp]) -> GearParams:
     """The per-gear parameters of :func:`candidates` in the gear used per interval (``gear_index``,
     known before the run: :func:`qsim.stages.gearbox.prescribed`), in the operating points' shape: one
     evaluation instead of one per gear. The same numbers in the same operations as the gear's row of
@@ -81,7 +84,7 @@ def in_gear(veh: Vehicle, gear_index: NDArray[np.intp]):
     return ratio, road, gearbox
 
 
-def gears(veh: Vehicle, iv: Intervals):
+def gears(veh: Vehicle, iv: Intervals) -> tuple[NDArray[np.intp] | None, F64, RoadLoadParams, GearStageParams]:
     """(gear index known before the run or None, gear ratio, road params, gearbox params): the gear's
     parameters per interval when it is known (a gear column, a shift schedule, one gear), else every
     gear's on a leading candidate axis, to choose from after the run."""
@@ -93,12 +96,12 @@ def gears(veh: Vehicle, iv: Intervals):
     return (known, *in_gear(veh, known))
 
 
-def road_and_wheel(veh: Vehicle, road, iv: Intervals) -> tuple[RoadLoad, WheelFlow]:
+def road_and_wheel(veh: Vehicle, road: RoadLoadParams, iv: Intervals) -> tuple[RoadLoad, WheelFlow]:
     rl = road_load(road, iv.speed_mps, iv.accel_mps2, iv.grade_rad, iv.wind_mps)
     return rl, wheel(veh.wheel, rl.total_force_n, iv.speed_mps)
 
 
-def full_shape(veh: Vehicle, *arrays) -> tuple[int, ...]:
+def full_shape(veh: Vehicle, *arrays: ArrayLike) -> tuple[int, ...]:
     return np.broadcast_shapes((veh.gear_ratios.size,) + (1,) * (np.ndim(arrays[0]) - 1), *(np.shape(a) for a in arrays))
 
 
@@ -122,14 +125,16 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> ElectricSide:
     """The electric traction side (battery-electric and series-hybrid): road load, wheel, brakes with
     regeneration, final drive, gearbox (gear chosen per interval), traction motor, electric
     accessories and auxiliaries, and the bus demand they put on the battery (and genset)."""
-    m = veh.motor
+    m = required(veh, veh.motor, "motor")
+    battery = required(veh, veh.battery, "battery")
     known, gear_ratio, road, gearbox = gears(veh, iv)  # known: None when the gears are candidates
     rl, wh = road_and_wheel(veh, road, iv)
     w_motor = wh.speed_radps * veh.final_drive_ratio * gear_ratio
     cells = motor_stage.locate(m, w_motor)  # (also the speeds gb.input_speed_radps has: the same products)
     t_max, t_min = motor_stage.torque_limits(m, w_motor, cells)
-    t_regen = motor_stage.regen_torque_limit(t_min, w_motor, veh.regen_max_torque_nm,
-                                             veh.battery.max_charge_power_w + veh.accessories.electrical_power_w)
+    charge_w = battery.max_charge_power_w + veh.accessories.electrical_power_w
+    # (an array per design variant, which the stage takes: its `charge_power_w: float` is too narrow)
+    t_regen = motor_stage.regen_torque_limit(t_min, w_motor, veh.regen_max_torque_nm, charge_w)  # type: ignore[arg-type]
     t_lim = wheel_torque_limit(veh.final_drive, veh.final_drive_ratio,
                                wheel_torque_limit(gearbox, gear_ratio, t_regen))
     br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)

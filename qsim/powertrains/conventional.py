@@ -2,12 +2,15 @@
 
 The gear comes from the cycle's gear column, a shift schedule, or (``shift = "min_fuel"``) the
 feasible gear of least fuel per interval, chosen after evaluating every gear on a leading candidate
-axis (or by the compiled chooser, :func:`qsim.kernels.choice.gear_chooser`).
+axis (or by the compiled chooser, :func:`qsim.kernels.choice.gear_chooser`). With a ``[power_net]``
+the chain runs twice and the LV battery takes the rest (:func:`with_power_net`; the net's parts are
+in :mod:`qsim.powertrains.power_net`).
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,9 +19,11 @@ from qsim.core.cycle import Intervals
 from qsim.core.feasibility import limits_conventional
 from qsim.core.flows import Flows
 from qsim.core.select import take
-from qsim.core.vehicle import Vehicle
+from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
 from qsim.powertrains.common import full_shape, gears, in_gear, road_and_wheel
+from qsim.powertrains.power_net import (PowerNetFlow, PowerNetParams, alternator, electric_for_shaft, lv_battery,
+                                        max_electric_power, set_points)
 from qsim.powertrains.registry import Powertrain
 from qsim.stages import accessories as acc_stage
 from qsim.stages import auxiliaries as aux_stage
@@ -26,7 +31,10 @@ from qsim.stages import brakes as brake_stage
 from qsim.stages import clutch as clutch_stage
 from qsim.stages import engine as engine_stage
 from qsim.stages import gearbox as gearbox_stage
+from qsim.stages.auxiliaries import AuxFlow
+from qsim.stages.clutch import ClutchFlow
 from qsim.stages.driveline import gear_stage, wheel_torque_limit
+from qsim.stages.engine import EngineFlow
 
 F64 = NDArray[np.float64]
 
@@ -35,15 +43,15 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     """Wheel → final drive → gearbox → clutch → engine (+ accessories, alternator); with a
     ``[power_net]``, the alternator map and the low-voltage battery (:mod:`qsim.powertrains.power_net`)."""
     if veh.power_net is not None:
-        from qsim.powertrains.power_net import evaluate_conventional
-
-        return evaluate_conventional(veh, iv, driveline)
-    return driveline(veh, iv)
+        return with_power_net(veh, veh.power_net, iv)
+    return driveline(veh, iv)[0]
 
 
-def driveline(veh: Vehicle, iv: Intervals, lv_shaft_w: Callable[[F64], F64] | None = None) -> Flows:
-    """The conventional chain; ``lv_shaft_w(engine_speed_radps)``: a power net's alternator shaft power, W."""
-    e = veh.engine
+def driveline(veh: Vehicle, iv: Intervals,
+              lv_shaft_w: Callable[[F64], F64] | None = None) -> tuple[Flows, EngineFlow, ClutchFlow]:
+    """The conventional chain's flows, and its engine and clutch flows (also in the flows, there
+    typed as optional); ``lv_shaft_w(engine_speed_radps)``: a power net's alternator shaft power, W."""
+    e = required(veh, veh.engine, "engine")
     lv = (lambda w: 0.0) if lv_shaft_w is None else lv_shaft_w
     known, gear_ratio, road, gearbox = gears(veh, iv)  # known: None when the gears are candidates
     if known is None and lv_shaft_w is None:  # min_fuel: the compiled choice, if on, fixes the gears first
@@ -88,16 +96,96 @@ def driveline(veh: Vehicle, iv: Intervals, lv_shaft_w: Callable[[F64], F64] | No
     friction, unserved = clutch_stage.open_driveline(cl.open, gb.input_torque_nm, gb.input_speed_radps,
                                                      br.friction_loss_w)
     limits = limits_conventional(wh, ef, cl, stall, unserved)
-    power = {
+    power: dict[str, F64 | float] = {
         "aero": rl.aero_power_w, "rolling": rl.rolling_power_w, "grade": rl.grade_power_w,
         "kinetic": rl.inertia_power_w, "friction_brakes": friction, "final_drive": fd.loss_w,
         "gearbox": gb.loss_w, "geared_inertia": rl.geared_inertia_power_w, "clutch_slip": cl.slip_loss_w, "engine": ef.loss_w, "accessories": acc.load_w,
         "alternator": acc.alternator_loss_w + aux_alternator_w, "fuel": ef.fuel_power_w, "unserved": unserved,
     }
     power.update(aux_stage.audit_lines(aux))
-    return Flows(intervals=iv, road=rl, wheel=wh, brakes=br, final_drive=fd, gearbox=gb,
-                 gear=np.where(gearbox_stage.neutral(veh, iv), 0, idx + 1), accessories=acc, limits=limits,
-                 power_w=power, engine=ef, clutch=cl, auxiliaries=aux)
+    flows = Flows(intervals=iv, road=rl, wheel=wh, brakes=br, final_drive=fd, gearbox=gb,
+                  gear=np.where(gearbox_stage.neutral(veh, iv), 0, idx + 1), accessories=acc, limits=limits,
+                  power_w=power, engine=ef, clutch=cl, auxiliaries=aux)
+    return flows, ef, cl
+
+
+# --------------------------------------------------------------------------------------------
+# The conventional chain with a power net
+
+
+def electric_loads(veh: Vehicle, pn: PowerNetParams, iv: Intervals, braking: NDArray[np.bool_],
+                   engine_on: NDArray[np.bool_]) -> tuple[F64, AuxFlow | None]:
+    """Every electric load on the LV bus (W) and the auxiliaries' flow (on also with the engine stopped)."""
+    aux = aux_stage.evaluate(veh.auxiliaries, iv, braking)
+    el_acc = np.broadcast_to(np.asarray(veh.accessories.electrical_power_w, dtype=float), np.shape(iv.speed_mps))
+    total = el_acc + aux_stage.bus_power(aux) + pn.loads_w
+    return np.broadcast_to(total, np.broadcast_shapes(np.shape(total), np.shape(engine_on))), aux
+
+
+def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
+    """:func:`driveline` with the power net ``pn`` (:mod:`qsim.powertrains.power_net`): two passes, then the
+    LV battery; each pass's ``lv_shaft_w(engine_speed_radps)`` is the alternator's extra shaft power for
+    candidate speeds."""
+    alt = pn.alternator
+    e = required(veh, veh.engine, "engine")
+    base = replace(veh, accessories=replace(veh.accessories, electrical_power_w=0.0), auxiliaries=None)
+    standstill = iv.speed_mps <= 0.0
+    engine_on = ~(standstill & e.stop_at_standstill)
+
+    def shaft_for(sp: F64) -> Callable[[F64], F64]:
+        def f(w: F64) -> F64:
+            p, loss = alternator(alt, w, sp)
+            return p + loss
+        return f
+
+    # pass 1: the alternator follows the load (brake lamps from the deceleration)
+    loads1, _ = electric_loads(veh, pn, iv, iv.accel_mps2 < 0.0, engine_on)
+    sp1 = np.where(engine_on, loads1, 0.0)
+    fl1, engine1, cl = driveline(base, iv, shaft_for(sp1))
+    w1 = np.where(engine1.on, engine1.speed_radps, 0.0)
+    loads, aux = electric_loads(veh, pn, iv, fl1.wheel.torque_nm < 0.0, engine_on)
+    cap1 = max_electric_power(alt, w1)
+    budget = np.zeros(np.shape(cap1))
+    if pn.mode == "braking_charge":
+        br = fl1.brakes
+        wheel_w = br.drive_torque_nm * fl1.wheel.speed_radps  # transmitted braking (< 0)
+        crank_w = cl.torque_nm * cl.engine_speed_radps
+        k = np.where((wheel_w < 0.0) & (crank_w < 0.0), crank_w / np.where(wheel_w < 0.0, wheel_w, -1.0), 0.0)
+        # the driven axle's share of the braking that the engine's drag limit left to the friction
+        # brakes (the other axle's share is friction braking whatever the engine does)
+        t_w = fl1.wheel.torque_nm
+        ok = (t_w < 0.0) & (iv.speed_mps >= veh.brakes.regen_min_speed_mps)
+        free_wheel_w = np.where(ok, np.maximum(br.drive_torque_nm - veh.brakes.regen_share * t_w, 0.0)
+                                * fl1.wheel.speed_radps, 0.0)
+        brake = (free_wheel_w > 0.0) & ~cl.open & engine1.on
+        p1, l1 = alternator(alt, w1, sp1)
+        free_shaft = np.where(brake, p1 + l1 + np.clip(k, 0.0, 1.0) * free_wheel_w, 0.0)
+        budget = np.where(brake, electric_for_shaft(alt, w1, free_shaft), 0.0)
+    sp = set_points(pn, loads, cap1, budget, iv.dt_s)
+    # pass 2: the set-points, then the battery takes the rest of the load
+    fl, engine, _ = driveline(base, iv, shaft_for(sp))
+    w = np.where(engine.on, engine.speed_radps, 0.0)
+    p_el, alt_loss = alternator(alt, w, np.where(engine.on, sp, 0.0))
+    loads = np.broadcast_to(loads, np.shape(p_el))
+    bat = lv_battery(pn.battery, loads - p_el, iv.dt_s)
+    flow = PowerNetFlow(mode=pn.mode, loads_w=loads, lumped_loads_w=np.broadcast_to(pn.loads_w, np.shape(p_el)),
+                        set_point_w=np.broadcast_to(sp, np.shape(p_el)), alternator_electric_w=p_el,
+                        alternator_loss_w=alt_loss, alternator_shaft_w=p_el + alt_loss, battery=bat)
+    el_acc = np.broadcast_to(veh.accessories.electrical_power_w, np.shape(p_el))
+    power = dict(fl.power_w)
+    power["accessories"] = power["accessories"] + el_acc
+    power["alternator"] = power["alternator"] + alt_loss
+    power["unserved"] = power["unserved"] + bat.unserved_w
+    power.update(aux_stage.audit_lines(aux))
+    power["lv_loads"] = flow.lumped_loads_w
+    power["lv_battery_internal"] = bat.internal_loss_w
+    power["lv_battery_charge"] = -bat.chemical_power_w
+    a = fl.accessories
+    accessories = acc_stage.AccessoryFlow(load_w=a.load_w + el_acc, alternator_loss_w=alt_loss,
+                                          shaft_power_w=a.shaft_power_w + flow.alternator_shaft_w,
+                                          bus_power_w=a.bus_power_w)
+    return replace(fl, power_w=power, accessories=accessories, power_net=flow,
+                   auxiliaries=aux if aux is not None else fl.auxiliaries)
 
 
 POWERTRAIN = Powertrain(

@@ -37,8 +37,8 @@ drawn down), so that ``P_fuel = … + P_shaft`` and ``P_el + P_term = P_L`` clos
 
 With the engine stopped the alternator gives nothing. The set-point depends on the engine speed
 and on the braking, which depend on the gear, which the fuel cost (alternator load included)
-chooses; :func:`evaluate_conventional` resolves this with two passes of the chain: the first with
-the alternator following the load gives engine speeds and the braking power, the set-points are
+chooses; :func:`qsim.powertrains.conventional.with_power_net` resolves this with two passes of the
+chain: the first with the alternator following the load gives engine speeds and the braking power, the set-points are
 chosen from them (:func:`set_points`, sequential in SOC) and the second pass carries them (each
 clipped to the output limit at the speed of the gear the second pass chooses). The LV battery then
 takes ``P_term = P_L − P_el`` of the second pass, so the balance closes exactly.
@@ -51,20 +51,21 @@ equal LV state of charge.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from qsim.battery.current import rint_current_a
-from qsim.stages import accessories as acc_stage
-from qsim.stages import auxiliaries as aux_stage
 from qsim.core.errors import MapError, QsimError, VehicleError
 from qsim.core.solve import solve_increasing
 from qsim.core.maps import Curve, Map2D, check_increasing, grid_from_long, read_table
 from qsim.io.resources import resolve
+
+if TYPE_CHECKING:  # (the type name only)
+    from qsim.io.schema import PowerNet
 
 F64 = NDArray[np.float64]
 MODES = ("regulated", "braking_charge")
@@ -90,7 +91,7 @@ class LvBatteryParams:
     soc_max: float = 0.9
     max_charge_power_w: float = 700.0
 
-    def ocv_v(self, soc):
+    def ocv_v(self, soc: F64) -> F64:
         return self.ocv_empty_v + (self.ocv_full_v - self.ocv_empty_v) * soc
 
 
@@ -128,7 +129,7 @@ class PowerNetFlow:
 # Building from the vehicle file
 
 
-def from_spec(spec, base_dir: Path) -> PowerNetParams | None:
+def from_spec(spec: PowerNet | None, base_dir: Path) -> PowerNetParams | None:
     """Stage parameters from a ``schema.PowerNet`` (maps read from files or the bundled ones)."""
     if spec is None:
         return None
@@ -201,7 +202,7 @@ def electric_for_shaft(alt: AlternatorParams, engine_speed_radps: F64, shaft_w: 
 # LV battery and the set-point rule (sequential in SOC: one loop over the intervals each)
 
 
-def _step(b: LvBatteryParams, soc, p_term, dt):
+def _step(b: LvBatteryParams, soc: F64, p_term: F64, dt: F64) -> tuple[F64, F64, F64, F64, F64]:
     """One interval of the Rint battery: (terminal, chemical, loss, unserved, soc after)."""
     v = b.ocv_v(soc)
     r = b.resistance_ohm
@@ -245,8 +246,9 @@ def set_points(pn: PowerNetParams, loads_w: F64, capacity_w: F64, braking_budget
         v = b.ocv_v(soc)
         L, c = load[..., k], cap[..., k]
 
-        def room(level):  # charge power (terminal) that brings the SOC to `level` in this interval, capped
-            return np.clip((level - soc) * q_j_per_v * v / dt[..., k], 0.0, b.max_charge_power_w)
+        def room(level: float) -> F64:  # charge power (terminal) that brings the SOC to `level` in this interval, capped
+            charge_w: F64 = np.clip((level - soc) * q_j_per_v * v / dt[..., k], 0.0, b.max_charge_power_w)
+            return charge_w
 
         if pn.mode == "regulated":
             sp = L + room(b.soc_init)
@@ -258,83 +260,3 @@ def set_points(pn: PowerNetParams, loads_w: F64, capacity_w: F64, braking_budget
         target[..., k] = sp
         *_, soc = _step(b, soc, L - np.minimum(sp, c), dt[..., k])
     return target
-
-
-# --------------------------------------------------------------------------------------------
-# The conventional chain with a power net
-
-
-def electric_loads(veh, iv, braking, engine_on) -> tuple[F64, Any]:
-    """Every electric load on the LV bus (W) and the auxiliaries' flow (on also with the engine stopped)."""
-    aux = aux_stage.evaluate(veh.auxiliaries, iv, braking)
-    el_acc = np.broadcast_to(np.asarray(veh.accessories.electrical_power_w, dtype=float), np.shape(iv.speed_mps))
-    total = el_acc + aux_stage.bus_power(aux) + veh.power_net.loads_w
-    return np.broadcast_to(total, np.broadcast_shapes(np.shape(total), np.shape(engine_on))), aux
-
-
-def evaluate_conventional(veh, iv, conventional: Callable) -> Any:
-    """``qsim.powertrains.conventional.driveline`` with the power net (module docstring): two passes, then the LV battery.
-
-    ``conventional(vehicle, intervals, lv_shaft_w)`` is the chain's conventional path, whose
-    ``lv_shaft_w(engine_speed_radps)`` is the alternator's extra shaft power for candidate speeds."""
-    pn: PowerNetParams = veh.power_net
-    alt = pn.alternator
-    e = veh.engine
-    base = replace(veh, accessories=replace(veh.accessories, electrical_power_w=0.0), auxiliaries=None)
-    standstill = iv.speed_mps <= 0.0
-    engine_on = ~(standstill & e.stop_at_standstill)
-
-    def shaft_for(sp):
-        def f(w):
-            p, loss = alternator(alt, w, sp)
-            return p + loss
-        return f
-
-    # pass 1: the alternator follows the load (brake lamps from the deceleration)
-    loads1, _ = electric_loads(veh, iv, iv.accel_mps2 < 0.0, engine_on)
-    sp1 = np.where(engine_on, loads1, 0.0)
-    fl1 = conventional(base, iv, shaft_for(sp1))
-    w1 = np.where(fl1.engine.on, fl1.engine.speed_radps, 0.0)
-    loads, aux = electric_loads(veh, iv, fl1.wheel.torque_nm < 0.0, engine_on)
-    cap1 = max_electric_power(alt, w1)
-    budget = np.zeros(np.shape(cap1))
-    if pn.mode == "braking_charge":
-        cl, br = fl1.clutch, fl1.brakes
-        wheel_w = br.drive_torque_nm * fl1.wheel.speed_radps  # transmitted braking (< 0)
-        crank_w = cl.torque_nm * cl.engine_speed_radps
-        k = np.where((wheel_w < 0.0) & (crank_w < 0.0), crank_w / np.where(wheel_w < 0.0, wheel_w, -1.0), 0.0)
-        # the driven axle's share of the braking that the engine's drag limit left to the friction
-        # brakes (the other axle's share is friction braking whatever the engine does)
-        t_w = fl1.wheel.torque_nm
-        ok = (t_w < 0.0) & (iv.speed_mps >= veh.brakes.regen_min_speed_mps)
-        free_wheel_w = np.where(ok, np.maximum(br.drive_torque_nm - veh.brakes.regen_share * t_w, 0.0)
-                                * fl1.wheel.speed_radps, 0.0)
-        brake = (free_wheel_w > 0.0) & ~cl.open & fl1.engine.on
-        p1, l1 = alternator(alt, w1, sp1)
-        free_shaft = np.where(brake, p1 + l1 + np.clip(k, 0.0, 1.0) * free_wheel_w, 0.0)
-        budget = np.where(brake, electric_for_shaft(alt, w1, free_shaft), 0.0)
-    sp = set_points(pn, loads, cap1, budget, iv.dt_s)
-    # pass 2: the set-points, then the battery takes the rest of the load
-    fl = conventional(base, iv, shaft_for(sp))
-    w = np.where(fl.engine.on, fl.engine.speed_radps, 0.0)
-    p_el, alt_loss = alternator(alt, w, np.where(fl.engine.on, sp, 0.0))
-    loads = np.broadcast_to(loads, np.shape(p_el))
-    bat = lv_battery(pn.battery, loads - p_el, iv.dt_s)
-    flow = PowerNetFlow(mode=pn.mode, loads_w=loads, lumped_loads_w=np.broadcast_to(pn.loads_w, np.shape(p_el)),
-                        set_point_w=np.broadcast_to(sp, np.shape(p_el)), alternator_electric_w=p_el,
-                        alternator_loss_w=alt_loss, alternator_shaft_w=p_el + alt_loss, battery=bat)
-    el_acc = np.broadcast_to(veh.accessories.electrical_power_w, np.shape(p_el))
-    power = dict(fl.power_w)
-    power["accessories"] = power["accessories"] + el_acc
-    power["alternator"] = power["alternator"] + alt_loss
-    power["unserved"] = power["unserved"] + bat.unserved_w
-    power.update(aux_stage.audit_lines(aux))
-    power["lv_loads"] = flow.lumped_loads_w
-    power["lv_battery_internal"] = bat.internal_loss_w
-    power["lv_battery_charge"] = -bat.chemical_power_w
-    a = fl.accessories
-    accessories = acc_stage.AccessoryFlow(load_w=a.load_w + el_acc, alternator_loss_w=alt_loss,
-                                          shaft_power_w=a.shaft_power_w + flow.alternator_shaft_w,
-                                          bus_power_w=a.bus_power_w)
-    return replace(fl, power_w=power, accessories=accessories, power_net=flow,
-                   auxiliaries=aux if aux is not None else fl.auxiliaries)

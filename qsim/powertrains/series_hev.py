@@ -115,7 +115,7 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     bat = battery_flow(veh, bus - gs.electric_power_w, iv.dt_s, dec.soc_init, path=dec.info.get("battery_path"))
     wh, mf, acc, aux, rl = side.wheel, side.motor, side.accessories, side.auxiliaries, side.road
     limits = limits_bev(wh, mf, bat)
-    power = {
+    power: dict[str, F64 | float] = {
         "aero": rl.aero_power_w, "rolling": rl.rolling_power_w, "grade": rl.grade_power_w,
         "kinetic": rl.inertia_power_w, "friction_brakes": side.brakes.friction_loss_w,
         "final_drive": side.final_drive.loss_w, "gearbox": side.gearbox.loss_w, "motor": mf.loss_w,
