@@ -26,6 +26,7 @@ compiled (:func:`stacks`); otherwise a series hybrid is evaluated one vehicle at
 from __future__ import annotations
 
 from dataclasses import replace
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -40,14 +41,15 @@ from qsim.strategies.cs_correction import J1711_WAIVER, cs_factor, corrected_fue
 from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.feasibility import limits_bev
-from qsim.stages.genset import genset_flow
+from qsim.battery.rint import BatteryFlow
+from qsim.stages.genset import GensetFlow, genset_flow
 from qsim.kernels import choice as kernels
 from qsim.kernels.choice import AUTO_MIN_INTERVALS_SERIES
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
-from qsim.strategies.problem import Problem
+from qsim.strategies.problem import Decision, Problem
 from qsim.strategies.registry import RULE_BASED, check_name
 from qsim.strategies.registry import run as run_strategy
-from qsim.core.vehicle import Vehicle
+from qsim.core.vehicle import Vehicle, required
 
 F64 = NDArray[np.float64]
 
@@ -55,7 +57,8 @@ F64 = NDArray[np.float64]
 def with_strategy(veh: Vehicle, name: str) -> Vehicle:
     """The vehicle with its ``[control] strategy`` replaced (``--strategy``)."""
     check_name(name)
-    return replace(veh, control=veh.control.model_copy(update={"strategy": name}))
+    control = required(veh, veh.control, "control")
+    return replace(veh, control=control.model_copy(update={"strategy": name}))
 
 
 def stacks(veh: Vehicle) -> bool:
@@ -79,20 +82,22 @@ def bus_demand(veh: Vehicle, iv: Intervals) -> ElectricSide:
     return replace(side, bus_power_w=np.asarray(side.bus_power_w, dtype=float))
 
 
-def problem(veh: Vehicle, iv: Intervals, bus_w: F64, soc_init: float) -> Problem:
-    ctl = veh.control
-    b = veh.battery
-    plant = None
+def problem(veh: Vehicle, iv: Intervals, bus_w: F64, soc_init: float | F64) -> Problem:
+    ctl = required(veh, veh.control, "control")
+    b = required(veh, veh.battery, "battery")
+    plant: Callable[[F64, F64, float | F64], F64] | None = None
     if veh.battery_model is not None:  # rc / kibam plant: the strategies' SOC comes from the plant itself
-        def plant(p, dt, s0):
+        def plant(p: F64, dt: F64, s0: float | F64) -> F64:
             return battery_flow(veh, p, dt, s0).soc
     target = ctl.soc_target if ctl.soc_target is not None else veh.soc_init
-    return Problem(bus_power_w=bus_w, dt_s=np.asarray(iv.dt_s, dtype=float), genset=veh.genset, battery=b,
-                   soc_init=_soc(soc_init), soc_target=_soc(target), control=ctl,
+    # (the SOCs are arrays per design variant, which Problem takes: its `float` fields are too narrow)
+    return Problem(bus_power_w=bus_w, dt_s=np.asarray(iv.dt_s, dtype=float),
+                   genset=required(veh, veh.genset, "genset"), battery=b,
+                   soc_init=_soc(soc_init), soc_target=_soc(target), control=ctl,  # type: ignore[arg-type]
                    discharge_max_w=b.max_discharge_power_w, charge_max_w=b.max_charge_power_w, plant=plant)
 
 
-def _soc(x) -> float | F64:
+def _soc(x: float | F64) -> float | F64:
     """An SOC as a float, or per design variant as an ``(N,)`` array."""
     a = np.asarray(x, dtype=float)
     return float(a) if a.size == 1 else a.reshape(-1)
@@ -108,9 +113,9 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     side = bus_demand(veh, iv)
     bus = side.bus_power_w
     prob = problem(veh, iv, bus, soc0)
-    name = veh.control.strategy
+    name = required(veh, veh.control, "control").strategy
     dec = run_strategy(prob, name)
-    gs = genset_flow(veh.genset, dec.genset_power_w, dec.engine_on, iv.dt_s)
+    gs = genset_flow(prob.genset, dec.genset_power_w, dec.engine_on, iv.dt_s)
     # a compiled rule strategy has solved the pack for exactly this power in its own pass
     bat = battery_flow(veh, bus - gs.electric_power_w, iv.dt_s, dec.soc_init, path=dec.info.get("battery_path"))
     wh, mf, acc, aux, rl = side.wheel, side.motor, side.accessories, side.auxiliaries, side.road
@@ -129,7 +134,7 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     if np.size(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
         power["geared_inertia"] = rl.geared_inertia_power_w  # (qsim.stages.roadload; the kinetic line excludes them)
     hybrid = HybridFlows(
-        decision=dec, genset=gs, line=veh.genset.line,
+        decision=dec, genset=gs, line=prob.genset.line,
         timeseries={"genset_power_w": gs.electric_power_w, "generator_torque_nm": gs.generator.torque_nm,
                     "generator_speed_radps": gs.generator.speed_radps, "bus_power_w": bus},
         summary=hybrid_summary(veh, iv, prob, name, dec, gs, bat) if np.ndim(bus) == 1 else None)
@@ -138,15 +143,16 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
                  motor=mf, battery=bat, engine=gs.engine, generator=gs.generator, auxiliaries=aux, hybrid=hybrid)
 
 
-def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec, gs, bat) -> dict[str, Any]:
+def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec: Decision, gs: GensetFlow,
+                   bat: BatteryFlow) -> dict[str, Any]:
     """The hybrid fields of the run's summary (strategy, engine use, CS-corrected fuel)."""
     dt = iv.dt_s
-    e = veh.engine
-    line = veh.genset.line
+    e = required(veh, veh.engine, "engine")
+    line = prob.genset.line
     km = float(integrate(iv.speed_mps, dt)) / 1000.0
     fuel_j = float(integrate(gs.fuel_power_w, dt))
     released_j = float(integrate(bat.stored_power_w, dt))
-    k = cs_factor(veh.battery, line, prob.soc_target, prob.charge_max_w)
+    k = cs_factor(prob.battery, line, prob.soc_target, prob.charge_max_w)
     fuel_cs_j = corrected_fuel_j(fuel_j, released_j, k)
     fuel_cs_g = fuel_cs_j / e.lhv_jpkg * 1e3
     fuel_cs_l = fuel_cs_g * 1e-3 / e.density_kgpl
@@ -163,7 +169,7 @@ def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec, g
         "genset_best_power_w": line.best_power_w,
         "genset_max_power_w": line.max_power_w,
         "delta_soc": soc_end - soc_start,
-        "charge_sustaining": abs(soc_end - soc_start) <= veh.control.cs_tolerance_soc,
+        "charge_sustaining": abs(soc_end - soc_start) <= required(veh, veh.control, "control").cs_tolerance_soc,
         "battery_released_j": released_j,
         "net_energy_change_fraction": released_j / fuel_j if fuel_j > 0 else None,
         "cs_correction": "SAE J1711-style linear: fuel + cs_factor * battery_released_j",
@@ -186,15 +192,24 @@ def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec, g
 def vs_optimum(veh: Vehicle, iv: Intervals, flows: Flows) -> Flows:
     """``flows`` with the gap to the DP optimum (same vehicle, cycle and initial SOC) in its summary:
     ``dp_gap_pct = 100·(fuel_cs - fuel_cs,DP)/fuel_cs,DP`` on the charge-sustaining-corrected fuels."""
-    s = dict(flows.hybrid.summary)
+    hybrid, s = _run_summary(flows)
     if s["strategy"] == "dp":
         ref = s
     else:
-        ref = evaluate(with_strategy(veh, "dp"), iv, float(flows.battery.soc_start)).hybrid.summary
+        soc_start = float(required(veh, flows.battery, "battery").soc_start)
+        ref = _run_summary(evaluate(with_strategy(veh, "dp"), iv, soc_start))[1]
     s["dp_fuel_cs_corrected_g"] = ref["fuel_cs_corrected_g"]
     s["dp_fuel_cs_corrected_l_per_100km"] = ref["fuel_cs_corrected_l_per_100km"]
     s["dp_gap_pct"] = 100.0 * (s["fuel_cs_corrected_g"] - ref["fuel_cs_corrected_g"]) / ref["fuel_cs_corrected_g"]
-    return replace(flows, hybrid=replace(flows.hybrid, summary=s))
+    return replace(flows, hybrid=replace(hybrid, summary=s))
+
+
+def _run_summary(flows: Flows) -> tuple[HybridFlows, dict[str, Any]]:
+    """A single series-hybrid run's hybrid flows and (a copy of) their summary fields."""
+    if flows.hybrid is None or flows.hybrid.summary is None:
+        raise OptionError("the gap to the DP optimum is computed for a single series-hybrid run",
+                          fix="leave --vs-optimum out for design variants")
+    return flows.hybrid, dict(flows.hybrid.summary)
 
 
 def _summary(flows: Flows) -> dict[str, Any]:
