@@ -37,7 +37,7 @@ J. Power Sources 110, 321–329.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from collections.abc import Callable
 from functools import cached_property
 from typing import Any
@@ -69,6 +69,9 @@ class CellTable:
     capacity_ah: float
     coulombic_efficiency: float
     source: str = ""
+    # the stored energy between two SOCs, per pack size (every vehicle built asks twice): not a parameter
+    memo: dict[tuple[float, float, float, float], float] = field(default_factory=dict, init=False, repr=False,
+                                                                 compare=False)
 
 
 @dataclass(frozen=True)
@@ -133,8 +136,8 @@ class RintParams:
         key = (self.cells_series, self.capacity_c, soc_from, soc_to)
         memo: dict[tuple[float, float, float, float], float] | None
         got: float | None
-        try:  # remembered on the (immutable, shared) cell table: every vehicle built asks twice
-            memo = self.cell.__dict__.setdefault("_stored_energy", {})
+        try:
+            memo = self.cell.memo
             got = memo.get(key)
         except TypeError:  # (stacked pack sizes: arrays)
             memo = got = None

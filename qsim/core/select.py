@@ -28,8 +28,10 @@ def _layout(cls: type) -> tuple[tuple[str, ...], bool]:
     no ``__post_init__``, no slots), several times faster than its generated ``__init__``."""
     got = _FIELDS.get(cls)
     if got is None:
-        direct = not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__")
-        got = _FIELDS[cls] = (tuple(f.name for f in dataclasses.fields(cls)), direct)
+        fields = dataclasses.fields(cls)
+        # (a field without an __init__ argument is a cache: replace() starts it afresh, a copy would share it)
+        direct = not hasattr(cls, "__post_init__") and not hasattr(cls, "__slots__") and all(f.init for f in fields)
+        got = _FIELDS[cls] = (tuple(f.name for f in fields), direct)
     return got
 
 

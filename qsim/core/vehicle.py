@@ -63,6 +63,9 @@ class Vehicle:
     genset: GensetParams | None = None  # series hybrid: the genset, with its operating line
     control: Control | None = None  # hybrids: the supervisory strategy and its parameters
     power_net: PowerNetParams | None = None  # conventional with [power_net]
+    # what the passes derive from the parameters once per vehicle (the gear candidates, the compiled
+    # passes' arguments): not a parameter (no __init__ argument, so dataclasses.replace starts afresh)
+    memo: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def test_mass_kg(self) -> float:

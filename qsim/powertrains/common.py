@@ -56,7 +56,7 @@ def candidates(veh: Vehicle, iv: Intervals, axis: bool = True) -> GearParams:
     """
     nd = np.ndim(iv.speed_mps) if axis else -1
     # remembered on the vehicle (immutable) per layout: the same for every run of it
-    memo: dict[int, GearParams] = veh.__dict__.setdefault("_candidates", {})
+    memo: dict[int, GearParams] = veh.memo.setdefault("candidates", {})
     got = memo.get(nd)
     if got is None:
         shape = (veh.gear_ratios.size,) + (1,) * nd if axis else ()

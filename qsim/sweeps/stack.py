@@ -71,7 +71,8 @@ def _field_names(cls: type) -> tuple[str, ...] | None:
     try:
         return _FIELD_NAMES[cls]
     except KeyError:
-        names = tuple(f.name for f in dataclasses.fields(cls)) if dataclasses.is_dataclass(cls) else None
+        # (fields without an __init__ argument are derived caches, not parameters)
+        names = tuple(f.name for f in dataclasses.fields(cls) if f.init) if dataclasses.is_dataclass(cls) else None
         _FIELD_NAMES[cls] = names
         return names
 
@@ -125,7 +126,7 @@ def same(a: Any, b: Any) -> bool:
             np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
     if dataclasses.is_dataclass(a) or dataclasses.is_dataclass(b):
         return type(a) is type(b) and all(same(getattr(a, f.name), getattr(b, f.name))
-                                          for f in dataclasses.fields(a))
+                                          for f in dataclasses.fields(a) if f.init)
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     if is_number(a) and is_number(b):
@@ -147,7 +148,8 @@ def _canon(v: Any) -> Any:
     if is_number(v):
         return ("number", float(v))
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
-        return (type(v).__qualname__,) + tuple((f.name, _canon(getattr(v, f.name))) for f in dataclasses.fields(v))
+        return (type(v).__qualname__,) + tuple((f.name, _canon(getattr(v, f.name)))
+                                              for f in dataclasses.fields(v) if f.init)
     if isinstance(v, (list, tuple)):
         return (type(v).__name__,) + tuple(_canon(x) for x in v)
     if isinstance(v, dict):
