@@ -24,14 +24,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import qsim  # noqa: E402
-from benchmarks import peer_fastsim  # noqa: E402
-from qsim.kernels import allocator  # noqa: E402
+import qsim
+from benchmarks import peer_fastsim
+from qsim.kernels import allocator
 
 
 def _timed(fn) -> float:

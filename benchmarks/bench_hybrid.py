@@ -26,9 +26,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import qsim  # noqa: E402
-from benchmarks import peer_fastsim  # noqa: E402
-from qsim.kernels import allocator  # noqa: E402
+import qsim
+from benchmarks import peer_fastsim
+from qsim.kernels import allocator
 
 
 def median_run(veh, cyc, strategy: str, repeats: int, warmup: int = 2) -> dict:

@@ -51,9 +51,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from qsim.kernels import allocator  # noqa: E402
+from qsim.kernels import allocator
 
 VEHICLE = "compact_bev"
 CYCLE = "udds"
@@ -69,7 +69,7 @@ TARGET_PEAK_MB = 4000.0
 
 def grid_shape(n: int) -> tuple[int, int]:
     """Mass values × motor sizes with a product of exactly ``n`` (as square as possible)."""
-    a = int(math.isqrt(n))
+    a = math.isqrt(n)
     while n % a:
         a -= 1
     return n // a, a
@@ -121,8 +121,8 @@ def time_sweep(n: int, repeats: int, mode: str = "grid", workers: int = 1, vehic
 
 def time_chain(n: int, repeats: int, vehicle: str = VEHICLE) -> dict:
     from qsim.core.cycle import discretise
-    from qsim.sweeps.sweep import prepare
     from qsim.sweeps.groups import evaluate_group
+    from qsim.sweeps.sweep import prepare
 
     _, cycles, _, codes, plan = prepare(spec_for(n, vehicle=vehicle))
     groups, _ = plan.build(codes)

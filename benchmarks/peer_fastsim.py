@@ -47,12 +47,13 @@ import os
 import statistics
 import sys
 import time
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 #: qsim-facing vehicle names -> FASTSim bundled resource file names
-VEHICLE_RESOURCES: Dict[str, str] = {
+VEHICLE_RESOURCES: dict[str, str] = {
     "zoe": "2022_Renault_Zoe_ZE50_R135.yaml",
     "fusion": "2012_Ford_Fusion.yaml",
     "prius": "2016_TOYOTA_Prius_Two.yaml",
@@ -70,13 +71,13 @@ TRACE_MISS_OPTIONS = {"error": "Error", "allow": "Allow", "allow_checked": "Allo
 def available() -> bool:
     """True when FASTSim 3 can be imported and exposes the API used here."""
     try:
-        import fastsim  # noqa: F401
+        import fastsim
     except Exception:
         return False
     return all(hasattr(fastsim, n) for n in ("Vehicle", "Cycle", "SimDrive", "SimParams"))
 
 
-def fastsim_version() -> Optional[str]:
+def fastsim_version() -> str | None:
     """Installed FASTSim version string, or None."""
     try:
         from importlib.metadata import version
@@ -109,9 +110,9 @@ def _pt_key(vd: dict) -> str:
 
 
 def load_vehicle(vehicle: str, *, save_history: bool = True,
-                 mass_kg: Optional[float] = None,
-                 motor_power_w: Optional[float] = None,
-                 engine_power_w: Optional[float] = None):
+                 mass_kg: float | None = None,
+                 motor_power_w: float | None = None,
+                 engine_power_w: float | None = None):
     """Build a ``fastsim.Vehicle`` from the bundled resource, optionally modified.
 
     - ``save_history``: FASTSim's ``save_interval`` 1 (bundled default; per-step
@@ -172,7 +173,7 @@ def make_sim_params(trace_miss: str = "error"):
     return fsim.SimParams.from_dict(sp)
 
 
-def load_cycle_csv(path: str) -> Tuple[np.ndarray, np.ndarray]:
+def load_cycle_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``time_s,speed_mps`` CSV (one header line)."""
     a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return a[:, 0].copy(), a[:, 1].copy()
@@ -191,21 +192,21 @@ def _neg(x: np.ndarray, dt: np.ndarray) -> float:
     return float(-np.sum(np.where(x < 0, x, 0.0) * dt))
 
 
-def _h(comp: dict) -> Dict[str, np.ndarray]:
+def _h(comp: dict) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=float) for k, v in comp.get("history", {}).items()}
 
 
-def _extract(sd_dict: dict, time_s: np.ndarray, speed_mps: np.ndarray) -> Dict[str, Any]:
+def _extract(sd_dict: dict, time_s: np.ndarray, speed_mps: np.ndarray) -> dict[str, Any]:
     """Turn ``SimDrive.to_dict()`` into a flat dict of SI results."""
     veh = sd_dict["veh"]
     vs = veh["state"]
     ptk = _pt_key(veh)
     pt = veh["pt_type"][ptk]
-    out: Dict[str, Any] = {
+    out: dict[str, Any] = {
         "fastsim_version": fastsim_version(),
         "powertrain": ptk,
         "vehicle_name": veh.get("name"),
-        "n_points": int(len(time_s)),
+        "n_points": len(time_s),
         "duration_s": float(time_s[-1] - time_s[0]),
         "mass_kg": float(vs["mass_kilograms"]),
         "distance_m": float(vs["dist_meters"]),
@@ -337,8 +338,8 @@ def _extract(sd_dict: dict, time_s: np.ndarray, speed_mps: np.ndarray) -> Dict[s
 
 def run_once(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, *,
              trace_miss: str = "error", save_history: bool = True,
-             mass_kg: Optional[float] = None, motor_power_w: Optional[float] = None,
-             engine_power_w: Optional[float] = None) -> Dict[str, Any]:
+             mass_kg: float | None = None, motor_power_w: float | None = None,
+             engine_power_w: float | None = None) -> dict[str, Any]:
     """Run one FASTSim ``SimDrive.run()`` of a bundled vehicle on the given trace.
 
     Returns SI results (J, m, W, kg). Key fields: ``distance_m``; BEV/HEV:
@@ -365,7 +366,7 @@ def run_once(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, *,
 
 
 def time_runs(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, repeats: int = 20, *,
-              warmup: int = 2, save_history: bool = True, trace_miss: str = "error") -> Dict[str, Any]:
+              warmup: int = 2, save_history: bool = True, trace_miss: str = "error") -> dict[str, Any]:
     """Time FASTSim simulations of one vehicle on one trace, in this process.
 
     Prepared OUTSIDE the timed region (once): the ``fastsim`` import, the
@@ -393,7 +394,7 @@ def time_runs(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, repeats: 
         t1 = clock()
         if first is None:
             first = t1 - t0
-    times: List[float] = []
+    times: list[float] = []
     for _ in range(repeats):
         sd = fsim.SimDrive(veh, cyc, sp)
         t0 = clock()
@@ -412,7 +413,7 @@ def time_runs(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, repeats: 
         "repeats": repeats,
         "warmup": warmup,
         "save_history": save_history,
-        "n_points": int(len(time_s)),
+        "n_points": len(time_s),
         "duration_s": float(time_s[-1] - time_s[0]),
         "fastsim_version": fastsim_version(),
     }
@@ -420,7 +421,7 @@ def time_runs(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, repeats: 
 
 # ---- sweep -----------------------------------------------------------------
 
-def variant_specs(vehicle: str, n_variants: int, spread: float = 0.2) -> List[Dict[str, float]]:
+def variant_specs(vehicle: str, n_variants: int, spread: float = 0.2) -> list[dict[str, float]]:
     """n variants: mass scaled over [1-spread, 1+spread] and (BEV) motor /
     (Conv) engine power over [1-spread, 1+spread], the two stepped in
     independent orders so that the pairs cover the square."""
@@ -433,7 +434,7 @@ def variant_specs(vehicle: str, n_variants: int, spread: float = 0.2) -> List[Di
     perm = (np.arange(n) * 7) % n if n % 7 else np.arange(n)[::-1]
     specs = []
     for i in range(n):
-        s: Dict[str, float] = {"mass_kg": m0 * fr[i]}
+        s: dict[str, float] = {"mass_kg": m0 * fr[i]}
         if ptk == "BEV":
             s["motor_power_w"] = float(pt["em"]["pwr_out_max_watts"]) * fr[perm[i]]
         elif ptk == "Conv":
@@ -442,10 +443,10 @@ def variant_specs(vehicle: str, n_variants: int, spread: float = 0.2) -> List[Di
     return specs
 
 
-_WORKER: Dict[str, Any] = {}
+_WORKER: dict[str, Any] = {}
 
 
-def _worker_init(vehicle: str, time_s: List[float], speed_mps: List[float],
+def _worker_init(vehicle: str, time_s: list[float], speed_mps: list[float],
                  save_history: bool, trace_miss: str) -> None:
     fsim = _fsim()
     _WORKER["base"] = vehicle_dict(vehicle)
@@ -459,10 +460,11 @@ def _worker_ping(_: int) -> int:
     return os.getpid()
 
 
-def _run_variants(specs: List[Dict[str, float]]) -> List[float]:
+def _run_variants(specs: list[dict[str, float]]) -> list[float]:
     """Per variant: build Vehicle from the base dict, fresh SimDrive, run(),
     read the headline scalar (battery chemical J or fuel J)."""
     import copy
+
     import msgpack  # installed with fastsim
     fsim = _WORKER["fsim"]
     out = []
@@ -483,9 +485,9 @@ def _run_variants(specs: List[Dict[str, float]]) -> List[float]:
 
 
 def sweep_throughput(vehicle: str = "zoe", n_variants: int = 100, processes: int = 1, *,
-                     time_s: Optional[np.ndarray] = None, speed_mps: Optional[np.ndarray] = None,
+                     time_s: np.ndarray | None = None, speed_mps: np.ndarray | None = None,
                      save_history: bool = False, trace_miss: str = "error",
-                     spread: float = 0.2) -> Dict[str, Any]:
+                     spread: float = 0.2) -> dict[str, Any]:
     """Simulate ``n_variants`` variants (mass and motor/engine power each
     varied +-``spread``) on one trace and report vehicle-seconds per second
     = duration_s * n_variants / wall_s.
@@ -572,7 +574,7 @@ def _interp_table(interp: Any) -> Any:
     return interp
 
 
-def vehicle_parameters(vehicle: str) -> Dict[str, Any]:
+def vehicle_parameters(vehicle: str) -> dict[str, Any]:
     """FASTSim parameters relevant for an equivalent qsim vehicle (SI)."""
     vd = vehicle_dict(vehicle)
     ptk = _pt_key(vd)
@@ -581,7 +583,7 @@ def vehicle_parameters(vehicle: str) -> Dict[str, Any]:
     n_w = int(ch["num_wheels"])
     r = float(ch["wheel_radius_meters"])
     i_w = float(ch["wheel_inertia_kilogram_square_meters"])
-    p: Dict[str, Any] = {
+    p: dict[str, Any] = {
         "fastsim_version": fastsim_version(),
         "resource": _resource_name(vehicle),
         "name": vd["name"],
@@ -667,12 +669,12 @@ def _sha256(path: str) -> str:
         return hashlib.sha256(f.read()).hexdigest()
 
 
-def dump_reference(out_path: str, cycles: Dict[str, str],
-                   vehicles: Sequence[str] = ("zoe", "fusion")) -> Dict[str, Any]:
+def dump_reference(out_path: str, cycles: dict[str, str],
+                   vehicles: Sequence[str] = ("zoe", "fusion")) -> dict[str, Any]:
     """Write run_once results for ``vehicles`` x ``cycles`` (name -> CSV) and
     the vehicle parameters to ``out_path`` (JSON)."""
     import platform
-    ref: Dict[str, Any] = {
+    ref: dict[str, Any] = {
         "tool": "FASTSim",
         "fastsim_version": fastsim_version(),
         "python": platform.python_version(),
@@ -688,7 +690,7 @@ def dump_reference(out_path: str, cycles: Dict[str, str],
     for cname, path in cycles.items():
         t, v = load_cycle_csv(path)
         ref["cycles"][cname] = {"file": os.path.basename(path), "sha256": _sha256(path),
-                                "n_points": int(len(t)), "duration_s": float(t[-1] - t[0])}
+                                "n_points": len(t), "duration_s": float(t[-1] - t[0])}
         for veh in vehicles:
             try:
                 r = run_once(veh, t, v)
@@ -705,7 +707,7 @@ def dump_reference(out_path: str, cycles: Dict[str, str],
     return ref
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cycle", help="UDDS trace CSV (time_s,speed_mps) for timing/sweeps")
@@ -749,7 +751,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     t, v = load_cycle_csv(a.cycle)
     print(f"FASTSim {fastsim_version()}  cycle {os.path.basename(a.cycle)}: "
           f"{len(t)} points, {t[-1] - t[0]:.0f} s")
-    report: Dict[str, Any] = {"fastsim_version": fastsim_version(), "cycle": a.cycle,
+    report: dict[str, Any] = {"fastsim_version": fastsim_version(), "cycle": a.cycle,
                               "timing": {}, "timing_no_history": {}, "sweep": {}, "results": {}}
     print(f"\n{'vehicle':8s} {'median ms':>10s} {'min ms':>8s} {'first ms':>9s}  (timed: SimDrive.run() only,"
           f" history on, {a.repeats} repeats)")

@@ -12,4 +12,4 @@ from qsim.core.result import Result
 from qsim.core.simulation import simulate
 from qsim.io.vehicle import Vehicle, load_vehicle
 
-__all__ = ["Cycle", "QsimError", "Result", "Vehicle", "load_cycle", "load_vehicle", "simulate", "__version__"]
+__all__ = ["Cycle", "QsimError", "Result", "Vehicle", "__version__", "load_cycle", "load_vehicle", "simulate"]

@@ -47,7 +47,7 @@ def efficiency(n: float, p: float) -> float:
 
 
 def main() -> None:
-    rad = lambda n: n * 2.0 * math.pi / 60.0  # noqa: E731
+    rad = lambda n: n * 2.0 * math.pi / 60.0
     lines = [HEADER + "speed_radps,electric_power_w,efficiency"]
     for n in RPM:
         for p in POWER_W:

@@ -14,8 +14,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from qsim.studies import baseline  # noqa: E402
-from qsim.io.resources import bundled_names  # noqa: E402
+from qsim.io.resources import bundled_names
+from qsim.studies import baseline
 
 CYCLES = ["udds", "hwfet", "us06", "wltc_class3b"]
 OUTPUT = ROOT / "tests" / "baseline" / "bundled.json"

@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import qsim
-from builders import G, bev_file, conventional_file, cycle, flat_motor_map
+from builders import G, bev_file, conventional_file, cycle
 from qsim.core.audit import GROUPS, SINKS
 from qsim.io.resources import bundled_names
 
@@ -285,10 +285,9 @@ def test_regeneration_never_exceeds_the_energy_released(bundled, efficiency_cars
 def test_compiled_and_array_rint_solvers_agree(powers, soc0, dt, cells):
     pytest.importorskip("numba")
     import os
+    from dataclasses import replace
 
     from qsim.battery.rint import rint
-
-    from dataclasses import replace
 
     p = replace(qsim.load_vehicle("compact_bev").battery, cells_series=float(cells))
     power = np.array(powers)

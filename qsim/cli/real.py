@@ -130,9 +130,9 @@ def circuit(vehicle, route, strategies, target_lap_time, laps, initial_speed_kmh
       qsim circuit lev_trike hilly_circuit -s torque=16 -s speed=7.5 --laps 3
       qsim circuit lev_trike my_track.csv -s power,duty --target-lap-time 280 -o profiles.csv
     """
-    from qsim.studies.forward import Strategy, run, tune
     from qsim.io.route import load_route
     from qsim.io.vehicle import load_vehicle
+    from qsim.studies.forward import Strategy, run, tune
 
     veh = load_vehicle(vehicle)
     rt = load_route(route, laps)
@@ -239,7 +239,7 @@ def perf(vehicle, grade_speed_kmh, grade, fmt):
     t = Table(title=f"qsim perf — {s['vehicle']}", title_justify="left", show_header=False)
     t.add_column("quantity", style="bold")
     t.add_column("value", justify="right")
-    kmh = lambda x: None if x is None else 3.6 * x  # noqa: E731
+    kmh = lambda x: None if x is None else 3.6 * x
     t.add_row("0–100 km/h", _fmt(s["t_0_100_kmh_s"], ".2f", "not reached") + (" s" if s["t_0_100_kmh_s"] else ""))
     t.add_row("0–60 mph", _fmt(s["t_0_60_mph_s"], ".2f", "not reached") + (" s" if s["t_0_60_mph_s"] else ""))
     t.add_row("quarter mile", f"{_fmt(s['quarter_mile_s'], '.2f')} s at {_fmt(kmh(s['quarter_mile_speed_mps']), '.1f')} km/h")

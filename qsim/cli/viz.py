@@ -126,8 +126,8 @@ def plot(result: str, kind: str, output: str, dpi: int) -> None:
       qsim plot run.parquet --kind motor_map -o motor.png
       qsim plot run.parquet --kind all -o plots/run.svg    # plots/run_speed.svg, …
     """
-    from qsim.studies.compare import load_item
     from qsim.reports.plots import check_kind, check_output, plot_result
+    from qsim.studies.compare import load_item
 
     check_kind(kind)
     check_output(output)
@@ -155,8 +155,8 @@ def report(vehicle: str | None, cycle: str | None, from_file: str | None, output
       qsim report compact_bev udds -o report.html
       qsim report --from run.parquet -o report.html
     """
-    from qsim.studies.compare import RunSpec, read_result, run_spec
     from qsim.reports.html import check_output, write_report
+    from qsim.studies.compare import RunSpec, read_result, run_spec
 
     if from_file and (vehicle or cycle):
         raise OptionError("give either VEHICLE CYCLE or --from RESULT.parquet, not both",

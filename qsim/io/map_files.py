@@ -17,6 +17,7 @@ from qsim.core.errors import MapError, QsimError, VehicleError
 from qsim.core.maps import Curve, Map2D, check_increasing, distinct, efficiency_to_loss, grid_from_long, read_table
 from qsim.io.resources import locate
 
+
 def frozen(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
     for a in arrays:
         a.flags.writeable = False

@@ -13,7 +13,7 @@ from __future__ import annotations
 import importlib.resources
 import os
 import stat
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from qsim.core.errors import QsimError, did_you_mean
@@ -21,7 +21,7 @@ from qsim.core.errors import QsimError, did_you_mean
 KINDS = {"cycles": ".csv", "maps": ".csv", "vehicles": ".toml"}
 
 
-@lru_cache(maxsize=None)
+@cache
 def data_dir(kind: str) -> Path:
     """Folder of bundled ``kind`` files (``cycles``, ``maps`` or ``vehicles``); fixed for the process."""
     if kind not in KINDS:
@@ -77,6 +77,6 @@ def locate(name_or_path: str | Path, kind: str, base_dir: Path | str | None = No
     raise QsimError(f"no such file or bundled {singular} '{text}'", file=text, fix=fix)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _data_dir_str(kind: str) -> str:
     return str(data_dir(kind))

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.io.csv_table import read_csv_table
 from qsim.core.cycle import Cycle
 from qsim.core.errors import QsimError, did_you_mean
+from qsim.io.csv_table import read_csv_table
 from qsim.io.resources import data_dir
 
 F64 = NDArray[np.float64]
@@ -78,7 +78,7 @@ class Route:
         """Total height climbed in one lap (sum of the rises)."""
         return float(np.sum(np.maximum(np.diff(self.elevation_m), 0.0)))
 
-    def with_laps(self, laps: int) -> "Route":
+    def with_laps(self, laps: int) -> Route:
         return _check_laps(Route(self.name, self.distance_m, self.elevation_m, self.wind_mps, self.curvature_1pm,
                                  self.speed_mps, laps, self.source, self.sha256))
 

@@ -6,14 +6,13 @@ names its model explicitly. ``qsim schema`` prints the JSON Schema generated fro
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
 from qsim.io.schema_aux import Auxiliaries
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 from qsim.powertrains import registry
-
 from qsim.strategies.names import NAMES, THERMOSTAT
 
 SCHEMA_VERSION = 1
@@ -139,7 +138,7 @@ class MotorDC(Strict):
     inertia_kgm2: NonNeg = 0.0
 
 
-Motor = Annotated[Union[MotorMap, MotorLossModel, MotorDC], Field(discriminator="model")]
+Motor = Annotated[MotorMap | MotorLossModel | MotorDC, Field(discriminator="model")]
 
 
 class Engine(Strict):
@@ -389,7 +388,7 @@ class VehicleSpec(Strict):
     description: str = ""
     powertrain: Literal[registry.NAMES]  # type: ignore[valid-type]  # (the registry's names, one source)
     chassis: Chassis
-    road_load: Annotated[Union[RoadLoadPhysical, RoadLoadCoastdown], Field(discriminator="model")]
+    road_load: Annotated[RoadLoadPhysical | RoadLoadCoastdown, Field(discriminator="model")]
     wheel: Wheel
     final_drive: FinalDrive
     gearbox: Gearbox | None = None

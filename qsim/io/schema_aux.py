@@ -8,6 +8,7 @@ from pydantic import Field
 
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 
+
 class AuxHvac(Strict):
     """Cabin heating/cooling (see qsim.stages.auxiliaries): steady heat balance UA·ΔT + ventilation − gains."""
 

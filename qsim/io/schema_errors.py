@@ -9,10 +9,17 @@ from pydantic import BaseModel
 from qsim.core.errors import VehicleError, did_you_mean
 from qsim.io import schema
 
-
 # pydantic names the branch of a union in the error location ("list[...]", "constrained-float",
 # the tag of a discriminated union); these say nothing to the user and are left out of key paths
 _UNION_TAGS = {"physical", "coastdown", "map", "loss_model", "dc"}
+
+
+def _says_nothing(item, parts: list[str]) -> bool:
+    """A union branch or a pydantic type name in the location: nothing the user wrote."""
+    if item in _UNION_TAGS and parts and parts[-1] in ("road_load", "motor", "generator"):
+        return True
+    return isinstance(item, str) and (item.startswith(("function-", "constrained-")) or "[" in item
+                                      or item in ("float", "int", "str", "bool", "list"))
 
 
 def _format_loc(loc: tuple) -> str:
@@ -20,10 +27,7 @@ def _format_loc(loc: tuple) -> str:
     for item in loc:
         if isinstance(item, int):
             parts[-1] = f"{parts[-1]}[{item}]" if parts else f"[{item}]"
-        elif item in _UNION_TAGS and parts and parts[-1] in ("road_load", "motor", "generator"):
-            continue
-        elif isinstance(item, str) and (item.startswith("function-") or item.startswith("constrained-")
-                                         or "[" in item or item in ("float", "int", "str", "bool", "list")):
+        elif _says_nothing(item, parts):
             continue
         else:
             parts.append(str(item))

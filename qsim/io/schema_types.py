@@ -6,6 +6,7 @@ from typing import Annotated
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
+
 def _not_bool(value):
     # pydantic's lax mode reads true/false as 1.0/0.0: `mass_kg = true` would be a 1 kg car
     if isinstance(value, bool):

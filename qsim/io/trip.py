@@ -44,9 +44,20 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qsim.core.errors import QsimError
-from qsim.io.trip_signals import (F64, at_rest, distance_from_speed, find_jumps, grade_from_elevation,
-                                  half_width_samples, haversine_m, heading_and_curvature, moving_average,
-                                  speed_from_positions, split_segments, valid_fix)
+from qsim.io.trip_signals import (
+    F64,
+    at_rest,
+    distance_from_speed,
+    find_jumps,
+    grade_from_elevation,
+    half_width_samples,
+    haversine_m,
+    heading_and_curvature,
+    moving_average,
+    speed_from_positions,
+    split_segments,
+    valid_fix,
+)
 
 
 class TripError(QsimError):

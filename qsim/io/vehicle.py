@@ -15,20 +15,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from qsim.io import schema
-from qsim.stages.accessories import AccessoryParams
-from qsim.stages.auxiliaries import from_spec as aux_from_spec
 from qsim.battery.rint import RintParams
-from qsim.stages.brakes import BrakeParams
-from qsim.stages.driveline import GearStageParams
 from qsim.core.errors import QsimError, VehicleError, read_text_file
 from qsim.core.maps import Curve, Map2D
-from qsim.stages.motor import MotorParams
 from qsim.core.vehicle import Vehicle
-from qsim.io import map_files
+from qsim.io import map_files, schema
 from qsim.io.resources import resolve
 from qsim.io.schema_errors import pydantic_error
 from qsim.powertrains import registry
+from qsim.stages.accessories import AccessoryParams
+from qsim.stages.auxiliaries import from_spec as aux_from_spec
+from qsim.stages.brakes import BrakeParams
+from qsim.stages.driveline import GearStageParams
+from qsim.stages.motor import MotorParams
 from qsim.stages.roadload import RoadLoadParams
 from qsim.stages.wheel import WheelParams
 

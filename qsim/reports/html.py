@@ -293,7 +293,7 @@ def build_report(source: Any, result_file: str | None = None) -> Report:
             provenance.append(("result file", f"{f} (sha256 {file_sha256(f)})"))
         except OSError:
             provenance.append(("result file", f))
-    generated = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    generated = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     provenance.append(("report generated", f"{generated} (Python {platform.python_version()})"))
     notes_html = "".join(f'<p class="note">{esc(n)}</p>' for n in dict.fromkeys(notes))
     title = f"{s['vehicle']} on {s['cycle']}"

@@ -28,8 +28,9 @@ The kinds are drawn in :mod:`qsim.reports.plot_traces` (speed, power, soc), :mod
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from qsim.core.errors import OptionError, did_you_mean
 from qsim.io.output import check_output_path

@@ -8,10 +8,9 @@ from rich.console import Console
 from rich.table import Table
 
 from qsim.core.audit import GROUPS, LABELS
+from qsim.core.units import J_PER_KWH
 from qsim.reports.figures import key_figures
 from qsim.reports.figures import kwh as _kwh
-from qsim.core.units import J_PER_KWH
-
 
 
 def _per_km(j: float, km: float) -> str:

@@ -26,8 +26,9 @@ module, so that another battery model plugs in here:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -77,7 +78,7 @@ class Problem:
         lv = np.linspace(min(g.min_power_w, g.max_power_w), g.max_power_w, self.control.power_levels)
         return np.unique(np.concatenate((lv, [g.line.best_power_w] if g.line.best_power_w >= g.min_power_w else [])))
 
-    def with_soc_init(self, soc: float, initial_flag: bool | None = None) -> "Problem":
+    def with_soc_init(self, soc: float, initial_flag: bool | None = None) -> Problem:
         return replace(self, soc_init=float(soc), initial_flag=initial_flag)
 
 

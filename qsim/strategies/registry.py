@@ -14,7 +14,7 @@ initial-SOC iteration of the rule strategies on request (:func:`iterate_soc`).
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -31,7 +31,7 @@ too — which is how a sweep evaluates series hybrids in array passes.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray

@@ -38,14 +38,14 @@ from typing import Any
 
 import numpy as np
 
-from qsim.stages import auxiliaries as aux_stage
 from qsim.battery.rint import rint
 from qsim.core.cycle import Cycle, discretise, load_cycle
-from qsim.stages.driveline import gear_stage
 from qsim.core.errors import OptionError
-from qsim.stages.motor import loss_power
 from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.powertrains import registry
+from qsim.stages import auxiliaries as aux_stage
+from qsim.stages.driveline import gear_stage
+from qsim.stages.motor import loss_power
 
 J_PER_KWH = 3.6e6
 LABEL_WH_PER_KM = 220.0

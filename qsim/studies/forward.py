@@ -56,11 +56,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.stages import auxiliaries as aux_stage
 from qsim.battery.rint import BatteryFlow
 from qsim.core.errors import OptionError
 from qsim.io.route import Route, grid, load_route
 from qsim.io.vehicle import Vehicle, load_vehicle
+from qsim.stages import auxiliaries as aux_stage
 from qsim.studies.forward_stages import Stages, forces, stages_of
 
 F64 = NDArray[np.float64]
@@ -164,7 +164,7 @@ class ForwardResult:
 
     def profile(self, i: int = 0) -> dict[str, F64]:
         """The speed profile of variant ``i`` at the step boundaries (SI columns)."""
-        edge = lambda x: np.concatenate(([x[0]], x))  # noqa: E731  (step values at their end point)
+        edge = lambda x: np.concatenate(([x[0]], x))  # step values at their end point
         return {"distance_m": self.distance_m, "time_s": self.time_s[i], "speed_mps": self.speed_mps[i],
                 "motor_torque_nm": edge(self.motor_torque_nm[i]), "motor_elec_power_w": edge(self.motor_elec_power_w[i]),
                 "battery_power_w": edge(self.battery.terminal_power_w[i]), "soc": edge(self.battery.soc[i])}

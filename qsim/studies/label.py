@@ -34,11 +34,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from qsim.stages.charger import charger_params, recharge
 from qsim.core.errors import OptionError
 from qsim.core.simulation import simulate
 from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.powertrains import registry
+from qsim.stages.charger import charger_params, recharge
 
 M_PER_MI = 1609.344
 L_PER_GAL = 3.785411784

@@ -42,14 +42,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.stages import auxiliaries as aux_stage
 from qsim.core.solve import solve_increasing
-from qsim.studies.forward_stages import Stages, elec_power, wheel_torque
+from qsim.io.vehicle import Vehicle, load_vehicle
+from qsim.powertrains import registry
+from qsim.stages import auxiliaries as aux_stage
 from qsim.stages.motor import torque_limits
 from qsim.stages.roadload import road_load
-from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.stages.wheel import wheel
-from qsim.powertrains import registry
+from qsim.studies.forward_stages import Stages, elec_power, wheel_torque
 
 F64 = NDArray[np.float64]
 KMH = 1.0 / 3.6
@@ -144,7 +144,7 @@ def envelope(vehicle: Vehicle | str, speed_mps: F64, grade_rad: float | F64 = 0.
     f_res = road_load(replace(veh.road, rotating_mass_kg=0.0), v, 0.0, grade_rad, 0.0).total_force_n
     a = (f - f_res) / (veh.road.mass_kg + m_rot)
     best = np.argmax(a, axis=0)
-    pick = lambda x: np.take_along_axis(np.broadcast_to(x, a.shape), best[None], 0)[0]  # noqa: E731
+    pick = lambda x: np.take_along_axis(np.broadcast_to(x, a.shape), best[None], 0)[0]
     return Envelope(speed_mps=np.asarray(speed_mps, dtype=float), force_n=pick(f), accel_mps2=pick(a), gear=best + 1)
 
 

@@ -23,7 +23,7 @@ def summary(result) -> dict[str, float] | None:
         return None
     dt = result.flows.intervals.dt_s
     b = pnf.battery
-    j = lambda x: float(np.sum(x * dt))  # noqa: E731
+    j = lambda x: float(np.sum(x * dt))
     return {"mode": pnf.mode, "loads_j": j(pnf.loads_w), "alternator_electric_j": j(pnf.alternator_electric_w),
             "alternator_loss_j": j(pnf.alternator_loss_w), "alternator_shaft_j": j(pnf.alternator_shaft_w),
             "alternator_efficiency": (j(pnf.alternator_electric_w) / j(pnf.alternator_shaft_w)

@@ -50,13 +50,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.stages.charger import Recharge, charger_params, recharge
 from qsim.core.cycle import Cycle, load_cycle
 from qsim.core.errors import OptionError, VehicleError
-from qsim.studies.phases import has_phases, interval_phases, phase_order
 from qsim.core.simulation import simulate
 from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.powertrains import registry
+from qsim.stages.charger import Recharge, charger_params, recharge
+from qsim.studies.phases import has_phases, interval_phases, phase_order
 
 F64 = NDArray[np.float64]
 

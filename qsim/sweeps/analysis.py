@@ -107,7 +107,7 @@ def analyse(path: str | Path, objective: str | None = None, top: int = 10, maxim
                      "effect": float(means.max() - means.min()), "elasticity": elasticity.get(k)})
     sens.sort(key=lambda s: -abs(s["effect"]))
     return {"path": str(path), "objective": objective, "maximize": maximize, "cycles": cycles,
-            "n_variants": n_variants, "n_rows": int(len(df)), "n_done": int(df["variant"].nunique()),
+            "n_variants": n_variants, "n_rows": len(df), "n_done": int(df["variant"].nunique()),
             "n_failed": int(failed["variant"].nunique()), "best": best, "sensitivity": sens,
             "errors": failed.drop_duplicates("error")["error"].head(5).tolist()}
 

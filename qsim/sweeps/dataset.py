@@ -174,7 +174,7 @@ def to_table(block: dict[str, Any], schema, meta: dict[str, str]):
     for f in schema:
         v = block[f.name]
         if f.name == "trace_miss_intervals":
-            arrays.append(pa.array(v, type=f.type, mask=np.asarray(block["error"] != None)))  # noqa: E711
+            arrays.append(pa.array(v, type=f.type, mask=np.asarray(block["error"] != None)))  # elementwise
         elif pa.types.is_floating(f.type):  # NaN (a line the powertrain lacks, a failed variant) → null
             x = np.asarray(v, dtype=float)
             arrays.append(pa.array(x, type=f.type, mask=np.isnan(x)))

@@ -18,14 +18,14 @@ import numpy as np
 
 from qsim.core.audit import Audit, audit
 from qsim.core.chain import evaluate
-from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle, Intervals, discretise
 from qsim.core.errors import QsimError
+from qsim.core.flows import Flows
 from qsim.io.vehicle import Vehicle
 from qsim.kernels import choice as kernels
+from qsim.powertrains import registry
 from qsim.sweeps.stack import leaves, narrow, same, stackable, stacked, structure_key, unstackable, with_leaves
 from qsim.sweeps.summaries import compiled_summaries, empty_column, summaries, summary_columns
-from qsim.powertrains import registry
 
 #: Powertrains whose chain takes design variants on leading axes; the series hybrid's does when its
 #: strategy runs compiled (:func:`qsim.powertrains.series_hev.stacks`), else its variants are evaluated one at a time.

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from qsim.core.audit import GROUPS, SINKS, SOURCES, Audit, balance, integrate
-from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle
+from qsim.core.flows import Flows
 from qsim.io.vehicle import Vehicle
 from qsim.powertrains import registry
 

@@ -23,13 +23,21 @@ from qsim.core.cycle import Cycle, discretise, load_cycle
 from qsim.core.errors import QsimError, VehicleError
 from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.kernels import choice as kernels
-from qsim.sweeps.dataset import (FORMAT_VERSION, arrow_schema, digest, fingerprint, open_dataset, to_table,
-                                 units, write_part)
+from qsim.powertrains import registry
+from qsim.sweeps.dataset import (
+    FORMAT_VERSION,
+    arrow_schema,
+    digest,
+    fingerprint,
+    open_dataset,
+    to_table,
+    units,
+    write_part,
+)
 from qsim.sweeps.groups import evaluate_group
 from qsim.sweeps.plan import Plan, make_plan, overrides_raw, validate
 from qsim.sweeps.spec import SweepError, SweepSpec, variant_table
 from qsim.sweeps.summaries import empty_column, summary_columns
-from qsim.powertrains import registry
 
 
 def check_keys(base: Vehicle, spec: SweepSpec, values: list[list[Any]]) -> None:
@@ -112,7 +120,7 @@ def _run_block(ctx: SweepContext, lo: int, hi: int) -> dict[str, Any]:
         vals = plan.values[k]
         out[key] = np.repeat(np.array([vals[int(c)] for c in codes[:, k]], dtype=object), nc)
     out["error"] = errors
-    out["_failed_variants"] = len({int(r) // nc for r in np.flatnonzero(errors != None)})  # noqa: E711
+    out["_failed_variants"] = len({int(r) // nc for r in np.flatnonzero(errors != None)})  # elementwise
     return out
 
 

@@ -10,14 +10,13 @@ import sys
 import tomllib
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
 import qsim
 from builders import bev_file
-from qsim.core.audit import SINKS
 from qsim.cli.app import cli
+from qsim.core.audit import SINKS
 from qsim.io.resources import bundled_names
 
 RUN_FIELDS = {"vehicle", "cycle", "duration_s", "distance_m", "fuel_j", "fuel_l_per_100km", "battery_j",

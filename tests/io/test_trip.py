@@ -9,18 +9,18 @@ centre; the distortion of a 1 km route is of order (1 km / R)² ≈ 1e-8, far be
 from __future__ import annotations
 
 import math
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta, timezone
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from qsim.core.errors import QsimError
 from qsim.cli.trip import trip as trip_group
+from qsim.core.errors import QsimError
 from qsim.io.trip import TripError, TripOptions, build_trip
-from qsim.io.trip_signals import EARTH_RADIUS_M, bearing_rad, haversine_m, moving_average
 from qsim.io.trip_io import ELEVATION_COLUMN, import_trip, parse_column_map, read_gpx, write_trip_csv
+from qsim.io.trip_signals import EARTH_RADIUS_M, bearing_rad, haversine_m, moving_average
 
 LAT0, LON0 = 48.137, 11.575
 
@@ -363,7 +363,7 @@ def gpx_document(t, lat, lon, ele, ns="http://www.topografix.com/GPX/1/1", split
                 f"<time>{stamp}</time><extensions><speed>1</speed></extensions></trkpt>")
 
     xmlns = f' xmlns="{ns}"' if ns else ""
-    segs = ["".join(pt(i) for i in range(0, split)), "".join(pt(i) for i in range(split, len(t)))]
+    segs = ["".join(pt(i) for i in range(split)), "".join(pt(i) for i in range(split, len(t)))]
     body = "".join(f"<trkseg>{s}</trkseg>" for s in segs)
     return (f'<?xml version="1.0" encoding="UTF-8"?>\n<gpx version="1.1" creator="test"{xmlns}'
             ' xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance">'
@@ -432,7 +432,7 @@ def test_logged_speed_with_positions_and_missing_altitude(tmp_path):
 def test_csv_with_iso_times_aliases_and_column_map(tmp_path):
     t, lat, lon = straight(40, speed_mps=10.0)
     # local times with offsets across the start of summer time (01:00 UTC): +01:00, then +02:00
-    start = datetime(2024, 3, 31, 0, 59, 40, tzinfo=timezone.utc)
+    start = datetime(2024, 3, 31, 0, 59, 40, tzinfo=UTC)
     stamps = []
     for x in t:
         utc = start + timedelta(seconds=float(x))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import sys
@@ -16,14 +15,13 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-import qsim  # noqa: E402
-from qsim.reports import plots  # noqa: E402
-from qsim.studies.compare import from_result, read_result  # noqa: E402
-from qsim.core.errors import OptionError, QsimError  # noqa: E402
-from qsim.io.output import write_timeseries  # noqa: E402
-from qsim.io.resources import bundled_names  # noqa: E402
-
-from cli_helpers import error_line, invoke  # noqa: E402
+import qsim
+from cli_helpers import error_line, invoke
+from qsim.core.errors import OptionError, QsimError
+from qsim.io.output import write_timeseries
+from qsim.io.resources import bundled_names
+from qsim.reports import plots
+from qsim.studies.compare import from_result, read_result
 
 VEHICLES = bundled_names("vehicles")
 

@@ -15,14 +15,13 @@ import numpy as np
 import pytest
 
 import qsim
-from qsim.studies.compare import read_result
-from qsim.io.output import write_timeseries
-from qsim.reports.plots import available_kinds
-from qsim.reports.html import Report, write_report
-from qsim.reports.sankey import Sankey, sankey_flows
-from qsim.io.resources import bundled_names
-
 from cli_helpers import error_line, invoke
+from qsim.io.output import write_timeseries
+from qsim.io.resources import bundled_names
+from qsim.reports.html import Report, write_report
+from qsim.reports.plots import available_kinds
+from qsim.reports.sankey import Sankey, sankey_flows
+from qsim.studies.compare import read_result
 
 VEHICLES = bundled_names("vehicles")
 CYCLES = ("udds", "us06", "hwfet")
@@ -119,12 +118,12 @@ def test_the_balance_check_can_fail():
 
 
 EXTERNAL = [
-    re.compile(r"https?:", re.I),
+    re.compile(r"https?:", re.IGNORECASE),
     re.compile(r"//"),  # protocol-relative URLs (data URIs are removed first: base64 may hold '//')
-    re.compile(r"""(?:src|href|xlink:href|action|poster)\s*=\s*(?!["']?(?:data:|#))""", re.I),
-    re.compile(r"url\(\s*(?!['\"]?(?:data:|#))", re.I),
-    re.compile(r"@import", re.I),
-    re.compile(r"<link\b", re.I),
+    re.compile(r"""(?:src|href|xlink:href|action|poster)\s*=\s*(?!["']?(?:data:|#))""", re.IGNORECASE),
+    re.compile(r"url\(\s*(?!['\"]?(?:data:|#))", re.IGNORECASE),
+    re.compile(r"@import", re.IGNORECASE),
+    re.compile(r"<link\b", re.IGNORECASE),
     re.compile(r"\b(?:fetch|XMLHttpRequest|WebSocket|EventSource|sendBeacon)\b"),
 ]
 

@@ -9,11 +9,11 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from qsim.studies import baseline as bl
 from qsim.cli.app import QsimGroup
 from qsim.cli.sweep import baseline as baseline_cmd
 from qsim.cli.sweep import check as check_cmd
 from qsim.io.resources import bundled_names
+from qsim.studies import baseline as bl
 
 BUNDLED = Path(__file__).parent.parent / "baseline" / "bundled.json"
 

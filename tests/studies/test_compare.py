@@ -5,22 +5,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import click
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from click.testing import CliRunner
 
 import qsim
-from qsim.studies import compare as cmp
+from cli_helpers import error_line, invoke
 from qsim.core.audit import GROUPS
-from qsim.cli.app import QsimGroup
-from qsim.cli.viz import compare, plot, report
 from qsim.core.errors import OptionError, QsimError
 from qsim.io.output import write_timeseries
 from qsim.io.resources import bundled_names
-
-from cli_helpers import error_line, invoke, viz_cli
+from qsim.studies import compare as cmp
 
 VEHICLES = bundled_names("vehicles")
 

@@ -12,8 +12,14 @@ import qsim
 from qsim.cli.app import QsimGroup
 from qsim.cli.real import estimate as estimate_cmd
 from qsim.core.cycle import Cycle
-from qsim.studies.estimate import (J_PER_KWH, average_operating_point, estimate, regression_notes, subsystem_breakdown,
-                           zhang_regression_kwh)
+from qsim.studies.estimate import (
+    J_PER_KWH,
+    average_operating_point,
+    estimate,
+    regression_notes,
+    subsystem_breakdown,
+    zhang_regression_kwh,
+)
 
 
 def test_regression_hand_computed():

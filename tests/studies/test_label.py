@@ -10,11 +10,10 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.stages.charger import charger_params, recharge
 from qsim.cli.app import QsimGroup
 from qsim.cli.reg import label_command
-from qsim.studies.label import (city_adjusted_mpg, combined, highway_adjusted_mpg, label, mpg, mpge,
-                        wh_per_mi_from_mpge)
+from qsim.stages.charger import charger_params, recharge
+from qsim.studies.label import city_adjusted_mpg, combined, highway_adjusted_mpg, label, mpg, mpge, wh_per_mi_from_mpge
 from qsim.studies.phases import phase_summaries
 
 DATA = Path(__file__).parent.parent / "data"

@@ -22,9 +22,9 @@ from scipy.optimize import brentq
 
 from qsim.cli.app import QsimGroup
 from qsim.cli.real import perf
-from qsim.studies.performance import KMH, MPH, QUARTER_MILE_M, envelope, performance
-from qsim.stages.roadload import GRAVITY_MPS2
 from qsim.io.vehicle import build_vehicle, load_vehicle
+from qsim.stages.roadload import GRAVITY_MPS2
+from qsim.studies.performance import KMH, MPH, QUARTER_MILE_M, envelope, performance
 
 
 def const_force_vehicle(cd: float = 1e-9, crr: float = 0.0, adhesion=None, area: float = 1.0):
@@ -55,7 +55,7 @@ def test_constant_force_with_aero_and_rolling_closed_form():
     m = 1000.0
     c = 0.5 * rho * cd * area
     fp = 3000.0 - m * GRAVITY_MPS2 * crr
-    t = lambda v: m / np.sqrt(fp * c) * np.arctanh(v * np.sqrt(c / fp))  # noqa: E731
+    t = lambda v: m / np.sqrt(fp * c) * np.arctanh(v * np.sqrt(c / fp))
     assert p.t_0_100_kmh_s[0] == pytest.approx(t(100 * KMH), abs=2e-5)
     assert p.top_speed_mps[0] == pytest.approx(np.sqrt(fp / c), rel=1e-6)
     vq = np.sqrt(fp / c * (1 - np.exp(-2 * c * QUARTER_MILE_M / m)))

@@ -15,8 +15,8 @@ from qsim.cli.app import QsimGroup
 from qsim.cli.reg import phase_report, print_phase_report
 from qsim.core.cycle import Cycle
 from qsim.core.errors import CycleError
-from qsim.studies.phases import ADDITIVE_KEYS, bundled_phase_tables, interval_phases, phase_summaries, sample_phases
 from qsim.io.resources import bundled_names
+from qsim.studies.phases import ADDITIVE_KEYS, bundled_phase_tables, interval_phases, phase_summaries, sample_phases
 
 DATA = Path(__file__).parent.parent / "data"
 VEHICLES = bundled_names("vehicles")

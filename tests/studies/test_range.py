@@ -12,13 +12,13 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.stages.charger import DEFAULT_CHARGER, charger_params, recharge
 from qsim.cli.app import QsimGroup
 from qsim.cli.reg import label_command, range_command
 from qsim.core.cycle import Cycle
 from qsim.core.errors import OptionError, VehicleError
-from qsim.studies.range_test import CSC_SPEED_MPS, MCT_SEQUENCE, mct_cycle, run_range
 from qsim.io.resources import bundled_names
+from qsim.stages.charger import DEFAULT_CHARGER, charger_params, recharge
+from qsim.studies.range_test import CSC_SPEED_MPS, MCT_SEQUENCE, mct_cycle, run_range
 
 DATA = Path(__file__).parent.parent / "data"
 FLAT = str(DATA / "flat_bev.toml")

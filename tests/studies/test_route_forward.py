@@ -18,9 +18,9 @@ import qsim
 from qsim.cli.app import QsimGroup
 from qsim.cli.real import circuit
 from qsim.core.errors import QsimError
-from qsim.studies.forward import Strategy, run, tune
 from qsim.io.route import Route, RouteError, grid, load_route, read_route_csv, to_cycle
 from qsim.io.vehicle import build_vehicle
+from qsim.studies.forward import Strategy, run, tune
 
 TRIKE = "lev_trike"
 

@@ -13,11 +13,11 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.sweeps.spec import SweepError, SweepSpec, distinct_values, load_sweep_file, parse_set, variant_table
-from qsim.sweeps.sweep import default_part_size, run_sweep
 from qsim.cli.app import QsimGroup
 from qsim.cli.sweep import sweep as sweep_cmd
 from qsim.cli.sweep import table as table_cmd
+from qsim.sweeps.spec import SweepError, SweepSpec, distinct_values, load_sweep_file, parse_set, variant_table
+from qsim.sweeps.sweep import default_part_size, run_sweep
 
 BEV = "compact_bev"
 
@@ -496,8 +496,8 @@ def test_check_exit_codes_and_junit_for_ci(tmp_path):
     import shutil
     import xml.etree.ElementTree as ET
 
-    from qsim.studies import baseline as bl
     from qsim.io.resources import data_dir
+    from qsim.studies import baseline as bl
 
     g = _check_cli()
     car = tmp_path / "car.toml"

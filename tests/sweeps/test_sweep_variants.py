@@ -20,13 +20,12 @@ from qsim.core.chain import evaluate
 from qsim.core.cycle import Cycle, discretise, load_cycle
 from qsim.io.resources import bundled_names
 from qsim.kernels import choice as kernels
+from qsim.powertrains import registry
 from qsim.sweeps import groups as G
-from qsim.sweeps.groups import (CHUNK_ELEMENTS, Group, chunk_size, evaluate_group,
-                                evaluate_stacked, group_vehicles)
+from qsim.sweeps.groups import CHUNK_ELEMENTS, Group, chunk_size, evaluate_group, evaluate_stacked, group_vehicles
 from qsim.sweeps.plan import make_plan, section_groups
 from qsim.sweeps.stack import NARROW_NEEDS, leaves, narrow, stackable, stacked, unstackable, with_leaves
 from qsim.sweeps.summaries import TOTALS
-from qsim.powertrains import registry
 
 RTOL = 1e-12
 
