@@ -110,8 +110,8 @@ CYCLE_META: dict[str, tuple[str, str, str]] = {
     "ftp75.csv": ("EPA FTP-75, 0–1874 s (UDDS + first 505 s again; no 10-min soak)",
                   "EPA `ftpcol.txt` (mph)", EPA_PD),
     "hwfet.csv": ("EPA Highway Fuel Economy Test",
-                  "FASTSim 2.1.5 `resources/cycles/hwfet.csv`; agrees with ADVISOR's copy to 4e-4 m/s; "
-                  "16.507 km = EPA's 10.26 mi", FASTSIM_LIC + "; the schedule itself is an EPA (public-domain) work"),
+                  ("FASTSim 2.1.5 `resources/cycles/hwfet.csv`; agrees with ADVISOR's copy to 4e-4 m/s; "
+                   "16.507 km = EPA's 10.26 mi"), FASTSIM_LIC + "; the schedule itself is an EPA (public-domain) work"),
     "us06.csv": ("EPA US06 aggressive cycle", "EPA `us06col.txt` (mph)", EPA_PD),
     "sc03.csv": ("EPA SC03 (air-conditioning cycle)", "ADVISOR `CYC_SC03` (only copy found)", ADVISOR_LIC),
     "nycc.csv": ("EPA New York City Cycle", "EPA `nycccol.txt` (mph)", EPA_PD),
@@ -126,12 +126,13 @@ CYCLE_META: dict[str, tuple[str, str, str]] = {
     "wltc_class3a.csv": ("WLTC class 3a", "JRC `wltp` 0.1.2a0; checksum 83496.9", JRC_LIC),
     "wltc_class3b.csv": ("WLTC class 3b", "JRC `wltp` 0.1.2a0; checksum 83758.6", JRC_LIC),
     "nedc.csv": ("NEDC = 4 × ECE-15 + EUDC",
-                 "linear interpolation of the regulation's breakpoint table (`sources/nedc_segment_table.csv`, "
-                 "as given in JRC co2mpas 4.3.7 `NEDC.py`, manual-gearbox variant)", NEDC_LIC),
+                 ("linear interpolation of the regulation's breakpoint table (`sources/nedc_segment_table.csv`, "
+                  "as given in JRC co2mpas 4.3.7 `NEDC.py`, manual-gearbox variant)"), NEDC_LIC),
     "ece15.csv": ("one ECE-15 urban cycle", "first 195 s of `nedc.csv`", NEDC_LIC),
     "tsdc_trip_42648.csv": ("Real-world recorded trip (time_s, speed_mps, grade as a fraction)",
-                            "NREL Transportation Secure Data Center trip 42648, as shipped in FASTSim 2.1.5 "
-                            "`resources/cycles/TSDC_tripno_42648_cycle.csv` (shared `real_world/tsdc_trip_42648.csv`)",
+                            ("NREL Transportation Secure Data Center trip 42648, as shipped in FASTSim 2.1.5 "
+                             "`resources/cycles/TSDC_tripno_42648_cycle.csv` "
+                             "(shared `real_world/tsdc_trip_42648.csv`)"),
                             FASTSIM_LIC),
 }
 WLTC_CHECKSUMS = {"wltc_class2.csv": 81536.9, "wltc_class3a.csv": 83496.9, "wltc_class3b.csv": 83758.6}
@@ -752,25 +753,25 @@ The raw 25 °C HPPC log is bundled for battery-fitting tests as `tests/data/niss
 # notes that need a person's reading of the source (kept short; appended to the automatic ones)
 MAP_NOTES: dict[str, list[str]] = {
     "GC_PRIUS_JPN": [
-        "the source grid is four-quadrant: speeds −576 … +576 rad/s (negative speeds kept as in the source) "
-        "and torques ±55 N·m; η is exactly mirror-symmetric in speed and in torque, so the torque sign "
-        "convention (ADVISOR's generator block takes positive torque as mechanical input) does not change "
-        "the values; the zero-speed row equals the ±52 rad/s rows",
+        ("the source grid is four-quadrant: speeds −576 … +576 rad/s (negative speeds kept as in the source) "
+         "and torques ±55 N·m; η is exactly mirror-symmetric in speed and in torque, so the torque sign "
+         "convention (ADVISOR's generator block takes positive torque as mechanical input) does not change "
+         "the values; the zero-speed row equals the ±52 rad/s rows"),
         "no `gc_overtrq_factor` in the source",
     ],
     "MC_PM100_UQM": [
-        "`mc_max_trq` (267 N·m) is the peak curve divided by `mc_overtrq_factor` 2.06 (peak 550 N·m, "
-        "≈ 100 kW, the UQM rating); the source's separate continuous curve `mc_max_cont_trq` (≤ 302 N·m, "
-        "≈ 55 kW) is larger than `mc_max_trq` at low speed and is not shipped",
+        ("`mc_max_trq` (267 N·m) is the peak curve divided by `mc_overtrq_factor` 2.06 (peak 550 N·m, "
+         "≈ 100 kW, the UQM rating); the source's separate continuous curve `mc_max_cont_trq` (≤ 302 N·m, "
+         "≈ 55 kW) is larger than `mc_max_trq` at low speed and is not shipped"),
         "`mc_inertia` is 0 in the source",
     ],
     "MC_AC75": ["`mc_max_trq` is the 75 kW continuous curve; `mc_inertia` is 0 in the source"],
-    "MC_PM32": ["`mc_max_trq` and `mc_max_gen_trq` are 0 at the top speed (733 rad/s), so the envelope is "
-                "0/0 there"],
-    "MC_PM49": ["the generating limit (−170 N·m, ≤ 45 kW) is not the mirror of the motoring limit "
-                "(274.4 N·m, 49 kW); the torque grid is not symmetric (−176.4 … 274.4 N·m)"],
-    "FC_CI67_emis": ["ORNL notes: map points above the attainable torque repeat the value at the highest "
-                     "attainable torque"],
+    "MC_PM32": [("`mc_max_trq` and `mc_max_gen_trq` are 0 at the top speed (733 rad/s), so the envelope is "
+                 "0/0 there")],
+    "MC_PM49": [("the generating limit (−170 N·m, ≤ 45 kW) is not the mirror of the motoring limit "
+                 "(274.4 N·m, 49 kW); the torque grid is not symmetric (−176.4 … 274.4 N·m)")],
+    "FC_CI67_emis": [("ORNL notes: map points above the attainable torque repeat the value at the highest "
+                      "attainable torque")],
     "FC_SI63_emis": ["the source's BSFC map (not shipped) reaches 3e18 g/kWh at its zero-torque column"],
     "FC_SI41_emis": ["transient-test data (FTP), per the source's warning"],
     "FC_SI102_emis": ["transient-test data (FTP), per the source's warning"],

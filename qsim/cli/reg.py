@@ -160,17 +160,17 @@ def range_command(vehicle, cycle, stop_on_miss, max_laps, charger_efficiency, sh
     km = s["range_km"]
     rows = [
         ("range", f"{km:.1f} km ({s['range_mi']:.1f} mi)"),
-        ("laps", f"{s['laps']:.3f} laps of {s['cycle_distance_m'] / 1000:.3f} km; ended at {end}, "
-                 f"lap {s['end_lap']}, t = {s['end_time_in_lap_s']:.0f} s"),
+        ("laps", (f"{s['laps']:.3f} laps of {s['cycle_distance_m'] / 1000:.3f} km; ended at {end}, "
+                  f"lap {s['end_lap']}, t = {s['end_time_in_lap_s']:.0f} s")),
         ("SOC", f"{s['soc_start']:.4f} → {s['soc_end']:.4f} (limit {s['soc_min']:.4f})"),
-        ("usable battery energy", f"{_kwh(s['usable_energy_j'])} kWh drawn from the store "
-                                  f"(table: {_kwh(s['usable_energy_nominal_j'])} kWh; at the terminals "
-                                  f"{_kwh(s['battery_terminal_j'])} kWh)"),
+        ("usable battery energy", (f"{_kwh(s['usable_energy_j'])} kWh drawn from the store "
+                                   f"(table: {_kwh(s['usable_energy_nominal_j'])} kWh; at the terminals "
+                                   f"{_kwh(s['battery_terminal_j'])} kWh)")),
         ("battery energy per km", f"{s['electric_wh_per_km']:.1f} Wh/km (electrochemical)"),
         ("wall energy per km", f"{s['wall_wh_per_km']:.1f} Wh/km ({_kwh(s['wall_energy_j'])} kWh AC to recharge)"),
-        ("recharge", f"{_kwh(rc['dc_energy_j'])} kWh DC in {rc['duration_s'] / 3600:.2f} h; battery losses "
-                     f"{_kwh(rc['battery_internal_loss_j'] + rc['battery_coulombic_loss_j'])} kWh, charger "
-                     f"{_kwh(rc['charger_loss_j'])} kWh"),
+        ("recharge", (f"{_kwh(rc['dc_energy_j'])} kWh DC in {rc['duration_s'] / 3600:.2f} h; battery losses "
+                      f"{_kwh(rc['battery_internal_loss_j'] + rc['battery_coulombic_loss_j'])} kWh, charger "
+                      f"{_kwh(rc['charger_loss_j'])} kWh")),
         ("charger", rc["charger"]),
         ("first trace miss", miss),
     ]

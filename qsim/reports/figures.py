@@ -28,11 +28,11 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
             ("test mass", f"{s['test_mass_kg']:.0f} kg")]
     pt = registry.declared(s["powertrain"])
     if (pt is not None and pt.fuelled) or s["fuel_j"] > 0:
-        rows += [("fuel", f"{s['fuel_l']:.3f} L  ({s['fuel_l_per_100km']:.2f} L/100 km, "
-                  f"{s['co2_g_per_km']:.0f} g CO2/km)"), ("fuel energy (LHV)", f"{kwh(s['fuel_j'])} kWh")]
+        rows += [("fuel", (f"{s['fuel_l']:.3f} L  ({s['fuel_l_per_100km']:.2f} L/100 km, "
+                   f"{s['co2_g_per_km']:.0f} g CO2/km)")), ("fuel energy (LHV)", f"{kwh(s['fuel_j'])} kWh")]
     if s.get("soc_start") is not None:
-        rows += [("battery energy (electrochemical)", f"{kwh(s['battery_j'])} kWh  "
-                  f"({s['electric_wh_per_km']:.1f} Wh/km)"),
+        rows += [("battery energy (electrochemical)", (f"{kwh(s['battery_j'])} kWh  "
+                   f"({s['electric_wh_per_km']:.1f} Wh/km)")),
                  ("battery energy (terminals)", f"{kwh(s['battery_terminal_j'])} kWh"),
                  ("SOC", f"{s['soc_start']:.4f} → {s['soc_end']:.4f}")]
     if s.get("regen_j"):
@@ -42,11 +42,11 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
         rows += [("strategy", f"{s['strategy']}{eq}"),
                  ("engine", f"{s['engine_starts']} starts, on for {s['engine_on_s']:.0f} s"),
                  ("genset mean efficiency", f"{100 * s['genset_mean_efficiency']:.1f} %"),
-                 ("fuel, charge-sustaining corr.", f"{s['fuel_cs_corrected_l_per_100km']:.3f} L/100 km  "
-                  f"(ΔSOC {s['delta_soc']:+.4f})")]
+                 ("fuel, charge-sustaining corr.", (f"{s['fuel_cs_corrected_l_per_100km']:.3f} L/100 km  "
+                   f"(ΔSOC {s['delta_soc']:+.4f})"))]
         if s.get("dp_gap_pct") is not None:
-            rows.append(("vs dynamic-programming optimum", f"{s['dp_fuel_cs_corrected_l_per_100km']:.3f} "
-                         f"L/100 km  (gap {s['dp_gap_pct']:+.2f} %)"))
+            rows.append(("vs dynamic-programming optimum", (f"{s['dp_fuel_cs_corrected_l_per_100km']:.3f} "
+                          f"L/100 km  (gap {s['dp_gap_pct']:+.2f} %)")))
     miss = s["trace_miss_s"]
     rows.append(("trace miss", "none" if miss == 0 else
                  f"{miss:.0f} s, limited by {s['trace_miss_limit']}, worst shortfall "

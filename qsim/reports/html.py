@@ -261,13 +261,13 @@ def build_report(source: Any, result_file: str | None = None) -> Report:
     plots_html = _plots(data, notes)
     vehicle_html, map_rows = _vehicle_section(data, notes)
     conventions = [
-        "Widths are energy over the cycle; percentages are of the energy supplied by the sources "
-        f"({_kwh(src_j)} kWh).",
-        "Net flows: the outflows (loss lines, net charge stored) sum to the inflows minus the balance "
-        f"residual ({s['balance_residual_j']:.3g} J).",
-        "A loss line with a negative total (kinetic or potential energy released over the cycle) is "
-        "drawn as an inflow marked “released”; a battery that ends with more energy than it began is "
-        "drawn as the outflow “stored”.",
+        ("Widths are energy over the cycle; percentages are of the energy supplied by the sources "
+         f"({_kwh(src_j)} kWh)."),
+        ("Net flows: the outflows (loss lines, net charge stored) sum to the inflows minus the balance "
+         f"residual ({s['balance_residual_j']:.3g} J)."),
+        ("A loss line with a negative total (kinetic or potential energy released over the cycle) is "
+         "drawn as an inflow marked “released”; a battery that ends with more energy than it began is "
+         "drawn as the outflow “stored”."),
     ]
     if sk.regen_j > 0:
         conventions.append(f"Regenerated energy ({_kwh(sk.regen_j)} kWh at the machine shaft) circulates "

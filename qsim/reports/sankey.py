@@ -199,8 +199,8 @@ def sankey_svg(sk: Sankey, source_j: float, width: int = 1100) -> str:
     kind = {n.key: n.kind for n in sk.nodes}
     node_color = {n.key: n.color for n in sk.nodes}
     label_of = {n.key: n.label for n in sk.nodes}
-    parts = [f'<svg class="sankey" viewBox="0 0 {width} {height:.0f}" role="img" '
-             f'aria-label="energy flow diagram">']
+    parts = [(f'<svg class="sankey" viewBox="0 0 {width} {height:.0f}" role="img" '
+              f'aria-label="energy flow diagram">')]
     for lk in sk.links:
         if kind[lk.target] == "hub":  # drawn as the stacked inflow bar
             continue

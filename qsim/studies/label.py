@@ -161,8 +161,8 @@ def _ev_figures(veh: Vehicle, charger, warnings: list[str]) -> tuple[list[Figure
                            (r["distance_m"] / M_PER_MI), "Wh/mi",
                            f"{name} run from full charge: electrochemical battery energy / miles (no charger)"))
         for adj, factor, how in (("unadjusted", 1.0, f"{name} run from full charge, {wall}"),
-                                 ("adjusted", EV_ADJUSTMENT, f"unadjusted × {EV_ADJUSTMENT} (EPA factor for "
-                                                             "electric vehicles)")):
+                                 ("adjusted", EV_ADJUSTMENT, (f"unadjusted × {EV_ADJUSTMENT} (EPA factor for "
+                                                              "electric vehicles)"))):
             figs.extend(_ev_triplet(f"{key}_{adj}", f"US {key}, {'label (adjusted)' if factor < 1 else adj}",
                                     values[key] * factor, how))
     comb_m = "55 % city / 45 % highway, harmonic in MPGe (arithmetic in Wh/mi)"
