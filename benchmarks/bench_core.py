@@ -85,7 +85,7 @@ def interleaved(pairs, cycle: str, repeats: int, blocks: int = 30) -> dict:
                 for _ in range(per):
                     for m in solvers:
                         os.environ["QSIM_KERNELS"] = m
-                        times[(ours, m)].append(_timed(lambda: qsim.simulate(veh, cyc).summary()))
+                        times[(ours, m)].append(_timed(lambda veh=veh: qsim.simulate(veh, cyc).summary()))
         fastsim_block()
     finally:
         if old is None:
@@ -172,9 +172,9 @@ def main(argv=None) -> int:
           f"≤ {TARGET_COLD_S / ISSUE_NUMPY_IMPORT_S:.1f}× needed) {worst / cold['numpy']:.1f}×, "
           f"{'met' if worst / cold['numpy'] <= TARGET_COLD_S / ISSUE_NUMPY_IMPORT_S else 'NOT met'}")
     print(f"  (qsim --version: {cold['version']:.3f} s; python -c pass: {cold['pass']:.3f} s)")
-    mods = subprocess.run([sys.executable, "-c", "import sys, qsim.cli.app; from qsim import simulate;"
-                           "print(int('pandas' in sys.modules), int('scipy' in sys.modules))"],
-                          capture_output=True, text=True, cwd=ROOT).stdout.split()
+    mods = subprocess.run([sys.executable, "-c", ("import sys, qsim.cli.app; from qsim import simulate;"
+                            "print(int('pandas' in sys.modules), int('scipy' in sys.modules))")],
+                          capture_output=True, text=True, cwd=ROOT, check=False).stdout.split()
     print(f"  run path imports pandas: {bool(int(mods[0]))}, scipy: {bool(int(mods[1]))}")
     return 0
 

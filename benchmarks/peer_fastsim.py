@@ -72,17 +72,18 @@ def available() -> bool:
     """True when FASTSim 3 can be imported and exposes the API used here."""
     try:
         import fastsim
-    except Exception:
+    except Exception:  # noqa: BLE001 - a FASTSim that fails to import in any way counts as absent
         return False
     return all(hasattr(fastsim, n) for n in ("Vehicle", "Cycle", "SimDrive", "SimParams"))
 
 
 def fastsim_version() -> str | None:
     """Installed FASTSim version string, or None."""
+    from importlib.metadata import PackageNotFoundError, version
+
     try:
-        from importlib.metadata import version
         return version("fastsim")
-    except Exception:
+    except PackageNotFoundError:
         return None
 
 
@@ -694,7 +695,7 @@ def dump_reference(out_path: str, cycles: dict[str, str],
         for veh in vehicles:
             try:
                 r = run_once(veh, t, v)
-            except Exception as e:  # trace miss under 'error': record with 'allow'
+            except Exception as e:  # noqa: BLE001 - FASTSim's trace-miss error type is its own: rerun with 'allow'
                 r = run_once(veh, t, v, trace_miss="allow")
                 r["note"] = ("FASTSim raised with trace_miss='error' (" + _short_error(e)
                              + "); result is a rerun with trace_miss='allow'")

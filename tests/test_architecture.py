@@ -59,10 +59,10 @@ def _circles(graph: dict[str, set[str]]) -> list[list[str]]:
     stack: list[str] = []
     on: set[str] = set()
     out: list[list[str]] = []
-    for root in graph:
+    for root, uses in graph.items():
         if root in index:
             continue
-        work = [(root, iter(sorted(graph[root])))]
+        work = [(root, iter(sorted(uses)))]
         index[root] = low[root] = len(index)
         stack.append(root)
         on.add(root)

@@ -25,7 +25,8 @@ print(json.dumps({"code": code, "modules": sorted(sys.modules)}), file=sys.stder
 
 
 def loaded(*args: str) -> set[str]:
-    res = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True, timeout=120)
+    res = subprocess.run([sys.executable, "-c", PROBE, *args], capture_output=True, text=True, timeout=120,
+                         check=False)
     info = json.loads(res.stderr.strip().splitlines()[-1])
     assert info["code"] in (0, None), res.stderr
     return set(info["modules"])

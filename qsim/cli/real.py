@@ -136,8 +136,8 @@ def circuit(vehicle, route, strategies, target_lap_time, laps, initial_speed_kmh
 
     veh = load_vehicle(vehicle)
     rt = load_route(route, laps)
-    kw = dict(initial_speed_mps=initial_speed_kmh / 3.6, step_m=step_m,
-              max_speed_mps=None if max_speed_kmh is None else max_speed_kmh / 3.6)
+    kw = {"initial_speed_mps": initial_speed_kmh / 3.6, "step_m": step_m,
+          "max_speed_mps": None if max_speed_kmh is None else max_speed_kmh / 3.6}
     results = []
     for s in _parse_strategies(strategies, veh.motor.model if veh.motor is not None else ""):
         if isinstance(s, Strategy):

@@ -7,6 +7,7 @@ or run on its own.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -24,7 +25,7 @@ _errors = reports_errors("interrupted (a sweep keeps its finished parts: complet
 
 def _rate(x: float) -> str:
     """A vehicle-seconds-per-second figure, readable at any size (``12.3 k``, ``4.56 M``)."""
-    if x != x:
+    if math.isnan(x):
         return "?"
     if x >= 1e6:
         return f"{x / 1e6:,.2f} M"
@@ -209,8 +210,8 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
     duration = sum(load_cycle(c).duration_s for c in cycles) if cycles else 0.0
     bar, update = _progress(quiet, f"{vehicle} × {', '.join(cycles)}", duration)
     t0 = time.perf_counter()
-    kw = dict(resume=resume, workers=workers, scheduler=scheduler, connect_timeout_s=connect_timeout,
-              build_each=build_each)
+    kw = {"resume": resume, "workers": workers, "scheduler": scheduler, "connect_timeout_s": connect_timeout,
+          "build_each": build_each}
     try:
         rep = run_sweep(spec, output, progress=update, **kw)
     finally:
@@ -322,7 +323,7 @@ def check(baseline_file, rtol, atol, fmt, junit):
                     rel = m.rel_diff
                     t.add_row(e.vehicle, e.cycle, m.line, f"{m.baseline:.7g}", cur,
                               "" if m.current is None else f"{m.abs_diff:+.4g}",
-                              "" if rel != rel else f"{rel * 100:+.3g}")
+                              "" if math.isnan(rel) else f"{rel * 100:+.3g}")
             console.print(t)
         for e in report.entries:
             for note in e.notes:

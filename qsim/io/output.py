@@ -135,7 +135,7 @@ def read_result_parquet(path: str | Path) -> tuple[Any, dict[str, Any]]:
         table = pq.read_table(path)
     except FileNotFoundError:
         raise QsimError("no such file", file=label, fix="check the path") from None
-    except Exception as exc:  # pyarrow raises several types for non-Parquet input
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for non-Parquet input
         raise QsimError(f"not a Parquet file ({type(exc).__name__})", file=label,
                         fix="give a .parquet written by 'qsim run --output'") from None
     raw = table.schema.metadata or {}

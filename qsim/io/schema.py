@@ -6,6 +6,7 @@ names its model explicitly. ``qsim schema`` prints the JSON Schema generated fro
 
 from __future__ import annotations
 
+from itertools import pairwise
 from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
@@ -87,7 +88,7 @@ class Gearbox(Strict):
             if self.upshift_speeds_mps is None or len(self.upshift_speeds_mps) != n - 1:
                 raise ValueError(f"shift = 'schedule' needs upshift_speeds_mps with {n - 1} increasing speeds")
             s = self.upshift_speeds_mps
-            if any(b <= a for a, b in zip(s, s[1:])):
+            if any(b <= a for a, b in pairwise(s)):
                 raise ValueError("upshift_speeds_mps must increase")
         if self.model == "map" and not self.loss_map:
             raise ValueError("model = 'map' needs loss_map")

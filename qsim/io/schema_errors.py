@@ -108,7 +108,7 @@ def pydantic_error(exc, label: str) -> VehicleError:
         msg = str(err.get("msg", "")).removeprefix("Value error, ")
         where = f"{path}: " if path else ""
         return VehicleError(f"{where}{msg}", file=label, fix="correct the vehicle file")
-    if kind.endswith("_type") or kind.endswith("_parsing"):
+    if kind.endswith(("_type", "_parsing")):
         want = {"int": "an integer", "float": "a number", "string": "a string", "bool": "true or false",
                 "list": "a list", "dict": "a table", "model": "a table"}.get(kind.split("_")[0], kind.split("_")[0])
         return VehicleError(f"{path} must be {want} (got {got!r})", file=label, fix="correct the type")

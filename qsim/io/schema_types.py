@@ -9,8 +9,8 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 def _not_bool(value):
     # pydantic's lax mode reads true/false as 1.0/0.0: `mass_kg = true` would be a 1 kg car
-    if isinstance(value, bool):
-        raise ValueError(f"must be a number, not {str(value).lower()}")
+    if isinstance(value, bool):  # ValueError: pydantic reports it, a TypeError would escape as a traceback
+        raise ValueError(f"must be a number, not {str(value).lower()}")  # noqa: TRY004
     return value
 
 

@@ -9,6 +9,7 @@ conventions are in :mod:`qsim.io.trip`). Distances are horizontal, on the sphere
 from __future__ import annotations
 
 import math
+from itertools import pairwise
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -78,7 +79,7 @@ def moving_average(x: ArrayLike, half_width: int) -> F64:
 def half_width_samples(window: float, step: float) -> int:
     """Half width (in samples) of a centered window of length ``window`` at sample spacing ``step``:
     ``⌊window / (2·step) + ½⌋``; a 5 s window at 1 Hz is 5 samples (half width 2)."""
-    return int(math.floor(window / (2.0 * step) + 0.5 - 1e-9))
+    return math.floor(window / (2.0 * step) + 0.5 - 1e-9)
 
 
 def speed_from_positions(time_s: ArrayLike, lat_deg: ArrayLike, lon_deg: ArrayLike) -> F64:
@@ -142,7 +143,7 @@ def grade_from_elevation(distance_m: ArrayLike, elevation_m: ArrayLike,
     h_u = np.bincount(inverse, weights=h) / np.bincount(inverse)
     if s_u.size < 2 or s_u[-1] - s_u[0] < GRADE_GRID_STEP_M:
         return np.zeros(s.size), np.full(s.size, float(np.mean(h)))
-    n_grid = int(math.ceil((s_u[-1] - s_u[0]) / GRADE_GRID_STEP_M)) + 1
+    n_grid = math.ceil((s_u[-1] - s_u[0]) / GRADE_GRID_STEP_M) + 1
     s_grid, step = np.linspace(s_u[0], s_u[-1], n_grid, retstep=True)
     half = half_width_samples(0.5 * window_m, step)
     h_grid = moving_average(moving_average(np.interp(s_grid, s_u, h_u), half), half)
@@ -272,4 +273,4 @@ def split_segments(time_s: ArrayLike, gap_s: float) -> list[slice]:
     t = np.asarray(time_s, dtype=float)
     cuts = np.flatnonzero(np.diff(t) > gap_s) + 1
     bounds = np.concatenate(([0], cuts, [t.size]))
-    return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+    return [slice(int(a), int(b)) for a, b in pairwise(bounds)]

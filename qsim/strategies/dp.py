@@ -81,7 +81,7 @@ def dp(prob: Problem) -> Decision:
     grid = soc_grid(lo, hi, c.soc_grid_points, s0)
     n_grid = grid.size
     ds = grid[1] - grid[0]
-    i0 = int(round((s0 - grid[0]) / ds))
+    i0 = round((s0 - grid[0]) / ds)
     carry = c.engine_state if c.engine_state is not None else g.carries_engine_state
 
     lv = prob.levels_w()
@@ -130,7 +130,7 @@ class _GridModel:
         self.scale = 1.0 / (bat.capacity_c * self.ds)  # SOC cells per coulomb
         self.eta_c = bat.eta_c
         i_max = float(np.max(ocv / (2.0 * np.minimum(r_d, r_c))))  # the largest current the pack can carry
-        self.pad = int(math.ceil(i_max * float(np.max(prob.dt_s)) * self.scale)) + 2
+        self.pad = math.ceil(i_max * float(np.max(prob.dt_s)) * self.scale) + 2
         self.node = (np.arange(grid.size, dtype=float) + self.pad)[:, None]
         self.top = self.n + 2 * self.pad - 1 - 1e-9
         self._r: dict[tuple[int, int], F64] = {}

@@ -233,8 +233,8 @@ def _integrate(c: Stages, kind: str, value: F64, g, v0: float, max_speed_mps: fl
             v = v1
         live = (dt_sum > 0) & ~stalled
         safe = np.where(live, dt_sum, 1.0)
-        for key in acc:  # time-weighted step means (so mean power × step time = the step's energy)
-            out[key][:, k] = np.where(live, acc[key] / safe, 0.0)
+        for key, total in acc.items():  # time-weighted step means (so mean power × step time = the step's energy)
+            out[key][:, k] = np.where(live, total / safe, 0.0)
         out["dt"][:, k] = np.where(live, dt_sum, np.inf)
         speed[:, k + 1] = v
     return speed, out, stalled, stall_at
@@ -309,7 +309,8 @@ def tune(vehicle: Vehicle | str, route: Route | str, kind: str, target_lap_time_
     if not target_lap_time_s > 0:
         raise OptionError(f"target lap time must be > 0 s (got {target_lap_time_s})", fix="give seconds")
     lo, hi = value_range(veh, kind)
-    kw = dict(initial_speed_mps=initial_speed_mps, step_m=step_m, soc_init=soc_init, max_speed_mps=max_speed_mps)
+    kw = {"initial_speed_mps": initial_speed_mps, "step_m": step_m, "soc_init": soc_init,
+          "max_speed_mps": max_speed_mps}
     if kind == "speed" and max_speed_mps is not None:
         hi = min(hi, float(max_speed_mps))
     values = np.linspace(lo, hi, points)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import tomllib
 from dataclasses import dataclass
 from functools import lru_cache
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -80,7 +81,7 @@ def _read_tables(path: str, mtime: float) -> dict[str, PhaseTable]:
                 or not all(isinstance(e, (int, float)) for e in ends)):
             raise CycleError(f"[{name}]: needs lists phases (names) and end_s (numbers) of the same length",
                              file=path, fix="correct the phase table")
-        if any(b <= a for a, b in zip(ends, ends[1:])) or ends[0] <= 0:
+        if any(b <= a for a, b in pairwise(ends)) or ends[0] <= 0:
             raise CycleError(f"[{name}]: end_s must be positive and increase", file=path,
                              fix="correct the phase table")
         tables[name] = PhaseTable(names=tuple(names), end_s=tuple(float(e) for e in ends),

@@ -144,8 +144,8 @@ def evaluate_group(group: Group, cycle: Cycle, iv: Intervals | None = None, chun
     out = {c: empty_column(c, n) for c in summary_columns()}
     for lo, piece in pieces:
         m = len(next(iter(piece.values())))
-        for c in out:
-            out[c][lo:lo + m] = piece[c]
+        for c, column in out.items():
+            column[lo:lo + m] = piece[c]
     return out, errors
 
 

@@ -16,6 +16,7 @@ fails when the declaration is incomplete.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -130,10 +131,10 @@ def same(a: Any, b: Any) -> bool:
         return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     if is_number(a) and is_number(b):
         fa, fb = float(a), float(b)
-        return fa == fb or (fa != fa and fb != fb)
+        return fa == fb or (math.isnan(fa) and math.isnan(fb))
     try:
         return bool(a == b) and type(a) is type(b)
-    except Exception:  # pragma: no cover - exotic leaf types
+    except Exception:  # noqa: BLE001  # pragma: no cover - an exotic leaf's == may raise anything: not the same
         return False
 
 

@@ -61,7 +61,7 @@ def check_keys(base: Vehicle, spec: SweepSpec, values: list[list[Any]]) -> None:
                 kinds = [e.get("type", "") for e in exc.errors()]
             except QsimError as exc:  # a value where a table is expected, and the like
                 raise SweepError(f"--set {p.key}: {exc.what}", file=None, fix=exc.fix) from None
-            if any(k in fatal or k.endswith("_type") or k.endswith("_parsing") for k in kinds):
+            if any(k in fatal or k.endswith(("_type", "_parsing")) for k in kinds):
                 try:
                     validate(base, {p.key: v})
                 except VehicleError as exc:

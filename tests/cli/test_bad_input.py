@@ -192,7 +192,7 @@ def test_a_real_process_prints_one_line_and_no_traceback(tmp_path):
     root = Path(__file__).resolve().parent.parent.parent
     for args, file_part in ((["compact_bev", str(trace)], str(trace)),):
         out = subprocess.run([sys.executable, "-m", "qsim", "run", *args], cwd=root, capture_output=True,
-                             text=True, timeout=60)
+                             text=True, timeout=60, check=False)
         assert out.returncode == 1 and out.stdout == ""
         assert "Traceback" not in out.stderr
         lines = out.stderr.splitlines()

@@ -202,6 +202,6 @@ def test_exact_error_lines(tmp_path):
 def test_python_dash_m_is_the_same_cli():
     root = Path(__file__).resolve().parent.parent.parent
     out = subprocess.run([sys.executable, "-m", "qsim", "cycles", "--format", "json"], cwd=root,
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stderr
     assert [r["name"] for r in json.loads(out.stdout)] == bundled_names("cycles")

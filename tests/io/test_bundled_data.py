@@ -159,13 +159,13 @@ def test_every_map_has_an_envelope():
 
 @pytest.mark.parametrize("path", sorted(MAPS.glob("*_eff.csv")), ids=lambda p: p.stem)
 def test_efficiency_map(path: Path):
-    xs, ys, eff = check_grid(path, EFF_HEADER)
+    _xs, _ys, eff = check_grid(path, EFF_HEADER)
     assert np.all(eff > 0) and np.all(eff <= 1), "efficiency must be in (0, 1]"
 
 
 @pytest.mark.parametrize("path", sorted(MAPS.glob("*_fuel.csv")), ids=lambda p: p.stem)
 def test_fuel_map(path: Path):
-    xs, ys, fuel = check_grid(path, FUEL_HEADER)
+    xs, _ys, fuel = check_grid(path, FUEL_HEADER)
     assert np.all(fuel >= 0)
     assert np.all(xs > 0)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from datetime import UTC, datetime, timedelta, timezone
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +90,7 @@ def episodes(curvature, threshold):
     sign = np.where(np.abs(curvature) > threshold, np.sign(curvature), 0.0)
     edges = np.flatnonzero(np.diff(np.concatenate(([0.0], sign, [0.0]))) != 0)
     runs = []
-    for a, b in zip(edges[:-1], edges[1:]):
+    for a, b in pairwise(edges):
         if sign[a] != 0:
             runs.append((int(a), int(b), float(sign[a])))
     return runs
@@ -163,7 +164,7 @@ def test_square_route_reproduces_distance_elevation_gain_and_grade():
 def test_four_right_angle_turns_are_detected_from_curvature():
     pieces = square_route(radius_m=30.0)
     # 0.3 m white position noise: the curvature noise on the straights stays near 0.003 1/m
-    t, lat, lon, s_true = drive(pieces, noise_m=0.3, seed=7)
+    t, lat, lon, _s_true = drive(pieces, noise_m=0.3, seed=7)
     trip = build_trip(t, lat_deg=lat, lon_deg=lon)
     k = trip.curvature_1pm
     # a "turn" is a sign-consistent episode with radius < 100 m (true radius 30 m: 1/R = 0.033)
@@ -500,10 +501,10 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
         "not a number": ("nan.csv", "time_s,lat,lon\n0,48.1,11.5\n1,north,11.5\n", "line 3, column lat"),
         "binary csv": ("junk.csv", bytes(range(256)) * 4, "binary data"),
         "binary gpx": ("junk.gpx", bytes(range(256)) * 4, "not a valid GPX"),
-        "route gpx": ("route.gpx", '<gpx xmlns="http://www.topografix.com/GPX/1/1"><rte><rtept lat="1" lon="2"/>'
-                      "</rte></gpx>", "no track points"),
-        "gpx without time": ("notime.gpx", '<gpx><trk><trkseg><trkpt lat="48" lon="11"/><trkpt lat="48.1" '
-                             'lon="11"/></trkseg></trk></gpx>', "no <time>"),
+        "route gpx": ("route.gpx", ('<gpx xmlns="http://www.topografix.com/GPX/1/1"><rte><rtept lat="1" lon="2"/>'
+                       "</rte></gpx>"), "no track points"),
+        "gpx without time": ("notime.gpx", ('<gpx><trk><trkseg><trkpt lat="48" lon="11"/><trkpt lat="48.1" '
+                              'lon="11"/></trkseg></trk></gpx>'), "no <time>"),
         "other format": ("trip.fit", "x", "unknown trip format"),
     }
     out = {}

@@ -223,7 +223,7 @@ def _run_chromium(binary: str, *args: str) -> subprocess.CompletedProcess:
     with tempfile.TemporaryDirectory() as profile:
         return subprocess.run([binary, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
                               capture_output=True, text=True, timeout=120,
-                              env={**os.environ, "HOME": profile})
+                              env={**os.environ, "HOME": profile}, check=False)
 
 
 @pytest.mark.parametrize("vehicle", VEHICLES)

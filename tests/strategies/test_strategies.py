@@ -3,6 +3,8 @@ sustenance, hysteresis, minimum on/off times, engine-state DP, the initial-SOC i
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -194,7 +196,7 @@ def test_dp_with_start_penalty_carries_the_engine_state():
     assert r["fuel_cs_corrected_g"] <= min(r_free["fuel_cs_corrected_g"], e["fuel_cs_corrected_g"]) * (1 + DP_TOL)
     on = qsim.simulate(v, "nycc", strategy="dp").flows.engine.on
     edges = np.flatnonzero(np.diff(on.astype(int))) + 1
-    runs_on = [b - a for a, b in zip(edges[:-1], edges[1:]) if on[a]]
+    runs_on = [b - a for a, b in pairwise(edges) if on[a]]
     assert min(runs_on) >= 3
 
 

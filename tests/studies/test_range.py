@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from itertools import pairwise
 from pathlib import Path
 
 import click
@@ -70,7 +71,7 @@ def test_laps_carry_soc_and_match_single_runs():
     res = run_range(veh, "udds")
     laps = res.laps
     assert laps[0].soc_start == veh.battery.soc_max
-    for a, b in zip(laps, laps[1:]):
+    for a, b in pairwise(laps):
         assert b.soc_start == a.soc_end
     for lap in laps[:3]:
         s = qsim.simulate(veh, "udds", soc_init=lap.soc_start).summary()

@@ -467,7 +467,7 @@ def test_a_killed_sweep_process_resumes_without_duplicates_or_gaps(tmp_path, sig
     assert 1 <= len(kept) < math.ceil(n / size)
     for f in kept:  # every part left on disk is whole
         assert pq.read_table(out / f).num_rows == size * 2
-    res = subprocess.run(args[:-1] + ["--resume", "-q"], capture_output=True, text=True, timeout=300)
+    res = subprocess.run(args[:-1] + ["--resume", "-q"], capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 0, res.stderr
     assert {f.name: f.stat().st_mtime_ns for f in out.glob("part-*.parquet") if f.name in kept} == kept
     assert not list(out.glob(".*.tmp"))

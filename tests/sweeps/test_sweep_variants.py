@@ -122,7 +122,7 @@ def test_conventional_and_structure_changes(udds):
     keys = ("final_drive.ratio", "road_load.drag_coefficient", "chassis.mass_kg")
     values = [[3.2, 3.63, 4.1], [0.28, 0.34], [1200.0, 1500.0]]
     codes = np.array([(i, j, k) for i in range(3) for j in range(2) for k in range(2)])
-    plan, groups, errors, out = _run_plan(base, keys, values, codes, udds)
+    plan, groups, _errors, out = _run_plan(base, keys, values, codes, udds)
     assert len(groups) == 3 and all(len(g.index) == 4 for g in groups)
     _check_against_simulate(base, plan, codes, out, udds, range(len(codes)))
 
@@ -150,7 +150,7 @@ def test_other_map_file_is_a_separate_group(udds):
     keys = ("motor.efficiency_map", "motor.envelope", "chassis.mass_kg")
     values = [["MC_AC75_eff", "MC_PM100_UQM_eff"], ["MC_AC75_envelope", "MC_PM100_UQM_envelope"], [1400.0, 1600.0]]
     codes = np.array([(0, 0, 0), (0, 0, 1), (1, 1, 0), (1, 1, 1)])  # maps zipped, mass crossed
-    plan, groups, errors, out = _run_plan(base, keys, values, codes, udds, direct=True)
+    plan, groups, _errors, out = _run_plan(base, keys, values, codes, udds, direct=True)
     assert sorted(len(g.index) for g in groups) == [2, 2]
     _check_against_simulate(base, plan, codes, out, udds, range(4))
 
@@ -162,7 +162,7 @@ def test_sampled_variants_are_built_each(udds):
     keys = ("chassis.mass_kg", "road_load.drag_coefficient", "accessories.electrical_power_w")
     values = [list(rng.uniform(1300, 1800, n)), list(rng.uniform(0.25, 0.33, n)), list(rng.uniform(100, 900, n))]
     codes = np.repeat(np.arange(n)[:, None], 3, axis=1)
-    plan, groups, errors, out = _run_plan(base, keys, values, codes, udds)
+    plan, groups, _errors, out = _run_plan(base, keys, values, codes, udds)
     assert plan.mode == "direct" and len(groups) == 1
     _check_against_simulate(base, plan, codes, out, udds, range(n))
 
