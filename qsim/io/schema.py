@@ -6,14 +6,14 @@ names its model explicitly. ``qsim schema`` prints the JSON Schema generated fro
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from itertools import pairwise
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
 from qsim.io.schema_aux import Auxiliaries
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 from qsim.powertrains import registry
-
 from qsim.strategies.names import NAMES, THERMOSTAT
 
 SCHEMA_VERSION = 1
@@ -88,7 +88,7 @@ class Gearbox(Strict):
             if self.upshift_speeds_mps is None or len(self.upshift_speeds_mps) != n - 1:
                 raise ValueError(f"shift = 'schedule' needs upshift_speeds_mps with {n - 1} increasing speeds")
             s = self.upshift_speeds_mps
-            if any(b <= a for a, b in zip(s, s[1:])):
+            if any(b <= a for a, b in pairwise(s)):
                 raise ValueError("upshift_speeds_mps must increase")
         if self.model == "map" and not self.loss_map:
             raise ValueError("model = 'map' needs loss_map")
@@ -139,7 +139,7 @@ class MotorDC(Strict):
     inertia_kgm2: NonNeg = 0.0
 
 
-Motor = Annotated[Union[MotorMap, MotorLossModel, MotorDC], Field(discriminator="model")]
+Motor = Annotated[MotorMap | MotorLossModel | MotorDC, Field(discriminator="model")]
 
 
 class Engine(Strict):
@@ -389,7 +389,7 @@ class VehicleSpec(Strict):
     description: str = ""
     powertrain: Literal[registry.NAMES]  # type: ignore[valid-type]  # (the registry's names, one source)
     chassis: Chassis
-    road_load: Annotated[Union[RoadLoadPhysical, RoadLoadCoastdown], Field(discriminator="model")]
+    road_load: Annotated[RoadLoadPhysical | RoadLoadCoastdown, Field(discriminator="model")]
     wheel: Wheel
     final_drive: FinalDrive
     gearbox: Gearbox | None = None

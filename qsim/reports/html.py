@@ -261,13 +261,13 @@ def build_report(source: Any, result_file: str | None = None) -> Report:
     plots_html = _plots(data, notes)
     vehicle_html, map_rows = _vehicle_section(data, notes)
     conventions = [
-        "Widths are energy over the cycle; percentages are of the energy supplied by the sources "
-        f"({_kwh(src_j)} kWh).",
-        "Net flows: the outflows (loss lines, net charge stored) sum to the inflows minus the balance "
-        f"residual ({s['balance_residual_j']:.3g} J).",
-        "A loss line with a negative total (kinetic or potential energy released over the cycle) is "
-        "drawn as an inflow marked “released”; a battery that ends with more energy than it began is "
-        "drawn as the outflow “stored”.",
+        ("Widths are energy over the cycle; percentages are of the energy supplied by the sources "
+         f"({_kwh(src_j)} kWh)."),
+        ("Net flows: the outflows (loss lines, net charge stored) sum to the inflows minus the balance "
+         f"residual ({s['balance_residual_j']:.3g} J)."),
+        ("A loss line with a negative total (kinetic or potential energy released over the cycle) is "
+         "drawn as an inflow marked “released”; a battery that ends with more energy than it began is "
+         "drawn as the outflow “stored”."),
     ]
     if sk.regen_j > 0:
         conventions.append(f"Regenerated energy ({_kwh(sk.regen_j)} kWh at the machine shaft) circulates "
@@ -293,7 +293,7 @@ def build_report(source: Any, result_file: str | None = None) -> Report:
             provenance.append(("result file", f"{f} (sha256 {file_sha256(f)})"))
         except OSError:
             provenance.append(("result file", f))
-    generated = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    generated = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     provenance.append(("report generated", f"{generated} (Python {platform.python_version()})"))
     notes_html = "".join(f'<p class="note">{esc(n)}</p>' for n in dict.fromkeys(notes))
     title = f"{s['vehicle']} on {s['cycle']}"

@@ -10,14 +10,13 @@ import sys
 import tomllib
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 
 import qsim
 from builders import bev_file
-from qsim.core.audit import SINKS
 from qsim.cli.app import cli
+from qsim.core.audit import SINKS
 from qsim.io.resources import bundled_names
 
 RUN_FIELDS = {"vehicle", "cycle", "duration_s", "distance_m", "fuel_j", "fuel_l_per_100km", "battery_j",
@@ -203,6 +202,6 @@ def test_exact_error_lines(tmp_path):
 def test_python_dash_m_is_the_same_cli():
     root = Path(__file__).resolve().parent.parent.parent
     out = subprocess.run([sys.executable, "-m", "qsim", "cycles", "--format", "json"], cwd=root,
-                         capture_output=True, text=True, timeout=60)
+                         capture_output=True, text=True, timeout=60, check=False)
     assert out.returncode == 0, out.stderr
     assert [r["name"] for r in json.loads(out.stdout)] == bundled_names("cycles")

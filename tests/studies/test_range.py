@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from itertools import pairwise
 from pathlib import Path
 
 import click
@@ -12,13 +13,13 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.stages.charger import DEFAULT_CHARGER, charger_params, recharge
 from qsim.cli.app import QsimGroup
 from qsim.cli.reg import label_command, range_command
 from qsim.core.cycle import Cycle
 from qsim.core.errors import OptionError, VehicleError
-from qsim.studies.range_test import CSC_SPEED_MPS, MCT_SEQUENCE, mct_cycle, run_range
 from qsim.io.resources import bundled_names
+from qsim.stages.charger import DEFAULT_CHARGER, charger_params, recharge
+from qsim.studies.range_test import CSC_SPEED_MPS, MCT_SEQUENCE, mct_cycle, run_range
 
 DATA = Path(__file__).parent.parent / "data"
 FLAT = str(DATA / "flat_bev.toml")
@@ -70,7 +71,7 @@ def test_laps_carry_soc_and_match_single_runs():
     res = run_range(veh, "udds")
     laps = res.laps
     assert laps[0].soc_start == veh.battery.soc_max
-    for a, b in zip(laps, laps[1:]):
+    for a, b in pairwise(laps):
         assert b.soc_start == a.soc_end
     for lap in laps[:3]:
         s = qsim.simulate(veh, "udds", soc_init=lap.soc_start).summary()

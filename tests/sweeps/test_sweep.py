@@ -13,11 +13,11 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.sweeps.spec import SweepError, SweepSpec, distinct_values, load_sweep_file, parse_set, variant_table
-from qsim.sweeps.sweep import default_part_size, run_sweep
 from qsim.cli.app import QsimGroup
 from qsim.cli.sweep import sweep as sweep_cmd
 from qsim.cli.sweep import table as table_cmd
+from qsim.sweeps.spec import SweepError, SweepSpec, distinct_values, load_sweep_file, parse_set, variant_table
+from qsim.sweeps.sweep import default_part_size, run_sweep
 
 BEV = "compact_bev"
 
@@ -467,7 +467,7 @@ def test_a_killed_sweep_process_resumes_without_duplicates_or_gaps(tmp_path, sig
     assert 1 <= len(kept) < math.ceil(n / size)
     for f in kept:  # every part left on disk is whole
         assert pq.read_table(out / f).num_rows == size * 2
-    res = subprocess.run(args[:-1] + ["--resume", "-q"], capture_output=True, text=True, timeout=300)
+    res = subprocess.run(args[:-1] + ["--resume", "-q"], capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 0, res.stderr
     assert {f.name: f.stat().st_mtime_ns for f in out.glob("part-*.parquet") if f.name in kept} == kept
     assert not list(out.glob(".*.tmp"))
@@ -496,8 +496,8 @@ def test_check_exit_codes_and_junit_for_ci(tmp_path):
     import shutil
     import xml.etree.ElementTree as ET
 
-    from qsim.studies import baseline as bl
     from qsim.io.resources import data_dir
+    from qsim.studies import baseline as bl
 
     g = _check_cli()
     car = tmp_path / "car.toml"
