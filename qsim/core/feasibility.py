@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula
+
 F64 = NDArray[np.float64]
 
 
@@ -59,20 +61,29 @@ def _ratio(limit, demand) -> F64:
     return np.clip(np.nan_to_num(r, nan=1.0, posinf=1.0), 0.0, 1.0)
 
 
+@formula
+def battery_misses(over_power, unserved_w, over_current, voltage_out_of_range, soc_out_of_window, terminal_w):
+    """(power, current, voltage, SOC) limits of the pack that miss the trace: each only while it
+    discharges (charging limits are the brakes' and the regeneration limit's to keep), and any
+    demand it could not serve."""
+    discharging = terminal_w > 0.0
+    return ((over_power & discharging) | (unserved_w > 0), over_current & discharging,
+            voltage_out_of_range & discharging, soc_out_of_window & discharging)
+
+
 def limits_bev(wh, mf, bat) -> Limits:
     """Limits of a battery-electric chain. Only a shortfall in traction misses the trace: excess
     braking goes to the friction brakes, so limits met while braking are not trace misses."""
     driving = wh.torque_nm > 0.0
-    discharging = bat.terminal_power_w > 0.0
     # motor_power before motor_torque: the torque envelope includes the power limit (T ≤ P_max/ω), so
     # a power-limited interval always violates both and would otherwise be named motor_torque
     names = ("adhesion", "motor_power", "motor_torque", "motor_speed", "battery_power", "battery_current",
              "battery_voltage", "battery_soc")
-    battery_power = (bat.over_power & discharging) | (bat.unserved_w > 0)
-    low_voltage = bat.voltage_out_of_range & discharging
-    empty = bat.soc_out_of_window & discharging
+    battery_power, over_current, low_voltage, empty = battery_misses(
+        bat.over_power, bat.unserved_w, bat.over_current, bat.voltage_out_of_range, bat.soc_out_of_window,
+        bat.terminal_power_w)
     masks = _stacked(wh.over_adhesion, mf.over_power, mf.over_torque, mf.over_speed, battery_power,
-                     bat.over_current & discharging, low_voltage, empty) & driving
+                     over_current, low_voltage, empty) & driving
     missed = masks.any(axis=0)
     if not missed.any():
         return Limits(names=names, masks=masks, ratio=1.0, wheel_power_w=wh.power_w, missed=missed)

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qsim.core.errors import MapError, read_text_file
+from qsim.kernels.compile import formula, maximum, minimum, to_index
 
 F64 = NDArray[np.float64]
 POLICIES = ("clip", "extrapolate", "raise")
@@ -44,26 +45,55 @@ def _locate(axis: F64, q: F64, policy: str, name: str, source: str,
 
     Uniform axes are located by arithmetic instead of a binary search.
     """
-    n = axis.size
     if policy == "raise":
         bad = (q < axis[0] - 1e-9 * max(1.0, abs(axis[0]))) | (q > axis[-1] + 1e-9 * max(1.0, abs(axis[-1])))
         if np.any(bad):
             v = float(np.asarray(q)[bad].flat[0])
             raise MapError(f"{name} {v:g} outside the map's range [{axis[0]:g}, {axis[-1]:g}]", file=source,
                            fix="extend the map or choose the 'clip' out-of-range policy")
-    clipped = policy == "clip" or policy == "raise"
+    return locate_cell(axis, step or 0.0, policy == "clip" or policy == "raise", q)
+
+
+@formula
+def locate_cell(axis, step, clipped, q):
+    """Cell index and fractional position of ``q`` on a strictly increasing ``axis`` (``step``: the
+    axis's if uniform, located by arithmetic, else 0: a binary search); ``clipped``: ``q`` held
+    within the axis first (else the edge cells extrapolate)."""
+    n = axis.shape[0]
     if clipped:  # (np.minimum/np.maximum: np.clip has a large fixed overhead on small arrays)
-        q = np.minimum(np.maximum(q, axis[0]), axis[-1])
-    if step is not None:
+        q = minimum(maximum(q, axis[0]), axis[n - 1])
+    if step > 0.0:
         pos = (q - axis[0]) * (1.0 / step)
         # truncation of pos clamped to [0, n − 2] (pos ≥ 0 already when clipped)
-        i = (np.minimum(pos, n - 2) if clipped else np.minimum(np.maximum(pos, 0.0), n - 2)).astype(np.intp)
+        i = to_index(minimum(pos, n - 2) if clipped else minimum(maximum(pos, 0.0), n - 2))
         return i, pos - i
-    i = np.searchsorted(axis, q, side="right") - 1
-    i = np.minimum(np.maximum(i, 0), n - 2)
+    i = minimum(maximum(np.searchsorted(axis, q, side="right") - 1, 0), n - 2)
     x0 = axis[i]
-    f = (q - x0) / (axis[i + 1] - x0)
-    return i, f
+    return i, (q - x0) / (axis[i + 1] - x0)
+
+
+@formula
+def bilinear(flat, dflat, ny, i, fx, j, fy):
+    """The bilinear interpolation of a grid (flat values ``flat`` and second-axis steps ``dflat``,
+    ``ny`` columns) in cell ``(i, j)`` at fractions ``(fx, fy)``: ``z00 + (z01 − z00)·fy`` with the
+    step gathered (the same number, one pass fewer), then along the first axis."""
+    base = i * ny + j
+    up = base + ny
+    a = flat[base] + dflat[base] * fy
+    b = flat[up] + dflat[up] * fy
+    return a + (b - a) * fx
+
+
+@formula
+def held(f):
+    """A fraction held within [0, 1] (a curve constant beyond its ends)."""
+    return minimum(maximum(f, 0.0), 1.0)
+
+
+@formula
+def curve_at(y, dy, i, f):
+    """A piecewise-linear curve (values ``y``, steps ``dy``) in cell ``i`` at fraction ``f``."""
+    return y[i] + dy[i] * f
 
 
 @dataclass(frozen=True)
@@ -162,9 +192,7 @@ class Curve:
         :meth:`Map2D.locate_x` of a map on the same axis, see :meth:`shares_axis`). Fractions outside
         [0, 1] (a map that extrapolates) are clipped: the curve is held constant beyond its ends."""
         i, f, inside = x_cells
-        if not inside:
-            f = np.minimum(np.maximum(f, 0.0), 1.0)
-        return self.y[i] + self._dy[i] * f
+        return curve_at(self.y, self._dy, i, f if inside else held(f))
 
     def shares_axis(self, m: "Map2D") -> bool:
         """Whether :meth:`at` may take ``m``'s located points: the same axis."""

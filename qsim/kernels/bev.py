@@ -10,12 +10,12 @@ limits, bus-fed accessories, the Rint pack (the step-by-step solver :func:`qsim.
 called on each variant's bus demand as the chain calls it) and the battery's energy lines, and the
 limit checks of :func:`qsim.core.feasibility.limits_bev`.
 
-It repeats the array stages' operations in their order, so each interval's power on each audit line
-is the same floating-point number as the array chain's (``tests/test_bev_kernel.py`` checks every
-line of every interval bit for bit, for each option this pass accepts and for random variants;
-change a stage and that test tells whether this pass must follow). The totals differ from the array
-chain's by summation order only (a sequential sum here, a matrix–vector product there; both are
-round-off, ~1e-15 relative).
+The physics is the stages' own: the pass calls their formulas (:mod:`qsim.kernels.compile`), with
+scalars, in the order the chain calls them with arrays; it holds only the sequencing and which
+formulas an interval needs. Its lines agree with the array chain's within round-off
+(``tests/kernels/test_bev_kernel.py`` states the tolerance); the totals differ by summation order too
+(a sequential sum here, a matrix–vector product there). The battery's lines (:mod:`qsim.battery.rint`'s
+equations, outside this module's formulas) are still written out here.
 
 What it does not do, the array chain still does:
 
@@ -27,21 +27,27 @@ What it does not do, the array chain still does:
   with the ``raise`` policy, auxiliary subsystems, an RC or kinetic battery model, parameters that
   vary along the cycle.
 
-(Development note: numba's on-disk cache of this pass is keyed on this file alone, and the pass
-compiles :func:`qsim.kernels.rint.soc_path` and :func:`qsim.kernels.gear._locate` into itself: after
-editing those, touch this file, or a cached pass keeps their old code.)
+numba's cache of this pass is keyed on the sources of the formulas and of :mod:`qsim.kernels.rint`
+(:func:`qsim.kernels.compile.kernel`): editing a stage compiles the pass anew.
 """
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from qsim.stages.driveline import _direct, _spinless
-from qsim.kernels.gear import _locate
+from qsim.core.feasibility import battery_misses
+from qsim.core.maps import bilinear, curve_at, held, locate_cell
+from qsim.kernels.compile import formula, kernel
 from qsim.kernels.rint import soc_path
-from qsim.stages.roadload import GRAVITY_MPS2
 from qsim.powertrains import registry
+from qsim.stages.accessories import bus_load
+from qsim.stages.brakes import drive_torque, friction_brakes, recovers
+from qsim.stages.driveline import _direct, _spinless, constant_efficiency_stage, reflected_limit
+from qsim.stages.motor import (electric_power, map_loss, over_power, over_speed, over_torque, power_limited,
+                               regen_torque_limit)
+from qsim.stages.roadload import (aero_force, coastdown_rolling_force, geared_inertia_power, grade_force,
+                                  inertia_force, kinetic_power, line_power, rolling_force, tractive_force)
+from qsim.stages.wheel import adhesion_limit, over_adhesion, wheel_state
 
 #: The per-interval quantities the pass integrates, in the order of its totals: the audit lines of a
 #: battery-electric run (:func:`qsim.powertrains.bev.evaluate`), then what the summary integrates besides them.
@@ -52,28 +58,21 @@ LINES = ("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive"
 TOTALS = tuple(f"{k}_j" for k in LINES) + ("soc_end",)
 
 # columns of the per-variant parameter table (``par``)
-(K_AERO, CD_A, CD_B, MG, CR0, CR1, M_EFF, GEARED, RADIUS, ADHESION_N, FD_RATIO, FD_ETA, FD_SPIN, GB_RATIO, GB_ETA,
- GB_SPIN, SHARE, V_MIN, SCALE, P_MAX, P_REGEN, W_MAX, T_REGEN, P_CHARGE, ACC_W, ETA_C, P_DIS, P_CHG, I_MAX, SOC_MIN,
- SOC_MAX, V_LOW, V_HIGH) = range(33)
-N_PAR = 33
+(K_AERO, CD_A, CD_B, MG, CR0, CR1, MASS, ROT, GEARED, RADIUS, ADHESION_N, FD_RATIO, FD_ETA, FD_SPIN, GB_RATIO,
+ GB_ETA, GB_SPIN, SHARE, V_MIN, SCALE, P_MAX, P_REGEN, W_MAX, T_REGEN, P_CHARGE, ACC_W, ETA_C, P_DIS, P_CHG, I_MAX,
+ SOC_MIN, SOC_MAX, V_LOW, V_HIGH) = range(34)
+N_PAR = 34
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@formula
 def _gear_stage(t_out, w_out, ratio, eta, spin, direct, spinless):
     """:func:`qsim.stages.driveline.gear_stage` for one interval: (input torque, input speed, loss)."""
-    if spinless and direct:
+    if spinless and direct:  # (the array stage's shortcut: what the formula gives, without its work)
         return t_out, w_out, 0.0
-    w_in = w_out * ratio
-    ideal = t_out / ratio
-    t_in = ideal / eta if t_out >= 0.0 else ideal * eta
-    if spinless:
-        return t_in, w_in, t_in * w_in - t_out * w_out
-    turning = w_in > 0.0
-    loss = t_in * w_in - t_out * w_out + (spin if turning else 0.0)
-    return t_in + (spin / w_in if turning else 0.0), w_in, loss
+    return constant_efficiency_stage(t_out, w_out, ratio, eta, spin, spinless)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("qsim.kernels.rint", nogil=True, error_model="numpy")
 def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, my, my_step, flat, dflat, hi_y,
                 hi_dy, lo_y, lo_dy, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, miss, trace, keep):
     """Totals of each variant (row of ``par``, (M, N_PAR), or one row for all) into ``out`` (M, len(TOTALS)),
@@ -92,7 +91,6 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
     t_n = speed.shape[0]
     coastdown, level, sub_geared, adhesion, fd_direct, fd_spinless, gb_direct, gb_spinless, clipped, hold = flags
     ny = my.shape[0]
-    tol_limit = 1e-9
     bus = np.empty((1, t_n))
     shaft_t = np.empty(t_n)
     shaft_w = np.empty(t_n)
@@ -113,64 +111,53 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
         # dependent operations per interval the processor overlaps fewer intervals.)
         for k in range(t_n):
             v = speed[k]
-            v_air = v + wind[k]
-            moving = v > 0.0
-            aero = p[K_AERO] * v_air * abs(v_air)  # (K_AERO: ½ρC_dA, or the coast-down C)
+            aero = aero_force(p[K_AERO], v + wind[k])
             if coastdown:
-                rolling = (p[CD_A] + p[CD_B] * v) * cos_g[k] if moving else 0.0
+                rolling = coastdown_rolling_force(p[CD_A], p[CD_B], cos_g[k], v)
             else:
-                rolling = (p[MG] * cos_g[k]) * ((p[CR0] + p[CR1] * v) if moving else 0.0)
-            inertia = p[M_EFF] * accel[k]
+                rolling = rolling_force(p[MG], cos_g[k], p[CR0], p[CR1], v)
+            inertia = inertia_force(p[MASS], p[ROT], accel[k])
             if level:
                 grade_power = 0.0
-                force = aero + rolling + inertia
+                force = tractive_force(aero, rolling, 0.0, inertia)
             else:
-                grade = p[MG] * sin_g[k]
-                grade_power = grade * v
-                force = aero + rolling + grade + inertia
-            inertia_power = inertia * v
+                grade = grade_force(p[MG], sin_g[k])
+                grade_power = line_power(grade, v)
+                force = tractive_force(aero, rolling, grade, inertia)
+            inertia_power = line_power(inertia, v)
             if sub_geared:
-                inertia_power = inertia_power - p[GEARED] * accel[k] * v
-            # wheel
-            t_wheel = force * p[RADIUS]
-            w_wheel = v / p[RADIUS]
-            wheel_power = t_wheel * w_wheel
+                inertia_power = kinetic_power(inertia, v, geared_inertia_power(p[GEARED], accel[k], v))
+            t_wheel, w_wheel, wheel_power = wheel_state(force, v, p[RADIUS])
             # brakes: the powertrain's share of a braking torque, down to the regeneration limit (the
             # machine's generating envelope and power limit, the charge power, the maximum regen torque)
-            if t_wheel < 0.0:
-                if v >= p[V_MIN]:
-                    w_motor = w_wheel * p[FD_RATIO] * p[GB_RATIO]
-                    ci, cf = _locate(mx, mx_step, clipped, w_motor)
-                    fc = min(max(cf, 0.0), 1.0) if hold else cf
-                    t_min = (lo_y[ci] + lo_dy[ci] * fc) * p[SCALE]
-                    w_abs = abs(w_motor)
-                    if w_abs > 0.0:
-                        t_min = max(t_min, -p[P_REGEN] / w_abs)
-                    lim = max(max(t_min, -p[T_REGEN]), -p[P_CHARGE] / w_motor if w_motor > 0.0 else 0.0)
-                    if not gb_direct:
-                        refl = lim * p[GB_RATIO]
-                        lim = refl / p[GB_ETA] if lim < 0.0 else refl * p[GB_ETA]
-                    if not fd_direct:
-                        refl = lim * p[FD_RATIO]
-                        lim = refl / p[FD_ETA] if lim < 0.0 else refl * p[FD_ETA]
-                    drive = max(p[SHARE] * t_wheel, lim)
-                else:
-                    drive = 0.0
-            else:
-                drive = t_wheel
-            friction = (t_wheel - drive) * -w_wheel
-            # final drive, gearbox
+            lim = 0.0  # (needed only where recovering)
+            if recovers(t_wheel, v, p[V_MIN]):
+                w_motor = w_wheel * p[FD_RATIO] * p[GB_RATIO]
+                ci, cf = locate_cell(mx, mx_step, clipped, w_motor)
+                fc = held(cf) if hold else cf
+                _, t_min = power_limited(curve_at(hi_y, hi_dy, ci, fc) * p[SCALE],
+                                         curve_at(lo_y, lo_dy, ci, fc) * p[SCALE], abs(w_motor), p[P_MAX],
+                                         p[P_REGEN])
+                lim = regen_torque_limit(t_min, w_motor, p[T_REGEN], p[P_CHARGE])
+                if not gb_direct:
+                    lim = reflected_limit(lim, p[GB_RATIO], p[GB_ETA])
+                if not fd_direct:
+                    lim = reflected_limit(lim, p[FD_RATIO], p[FD_ETA])
+            drive = drive_torque(t_wheel, v, p[SHARE], p[V_MIN], lim)
+            _, friction = friction_brakes(t_wheel, drive, w_wheel)
             t_fd, w_fd, fd_loss = _gear_stage(drive, w_wheel, p[FD_RATIO], p[FD_ETA], p[FD_SPIN], fd_direct, fd_spinless)
             t_gb, w_gb, gb_loss = _gear_stage(t_fd, w_fd, p[GB_RATIO], p[GB_ETA], p[GB_SPIN], gb_direct, gb_spinless)
             shaft_t[k] = t_gb
             shaft_w[k] = w_gb
             drv = t_wheel > 0.0
             driving[k] = drv
-            miss_drive[k] = drv and adhesion and force > p[ADHESION_N]
+            miss_drive[k] = drv and adhesion and over_adhesion(force, p[ADHESION_N])
             d = dt[0, k]
             traction = max(wheel_power, 0.0)
-            e_aero += (aero * v) * d
-            e_rolling += (rolling * v) * d
+            aero_power = line_power(aero, v)
+            rolling_power = line_power(rolling, v)
+            e_aero += aero_power * d
+            e_rolling += rolling_power * d
             e_grade += grade_power * d
             e_kinetic += inertia_power * d
             e_friction += friction * d
@@ -178,8 +165,8 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             e_gb += gb_loss * d
             e_traction += traction * d
             if keep:
-                trace[0, i, k] = aero * v
-                trace[1, i, k] = rolling * v
+                trace[0, i, k] = aero_power
+                trace[1, i, k] = rolling_power
                 trace[2, i, k] = grade_power
                 trace[3, i, k] = inertia_power
                 trace[4, i, k] = friction
@@ -192,26 +179,17 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
         for k in range(t_n):
             t_gb = shaft_t[k]
             w_gb = shaft_w[k]
-            ci, cf = _locate(mx, mx_step, clipped, w_gb)
-            cj, cg = _locate(my, my_step, clipped, t_gb / s)
-            base = ci * ny + cj
-            a = flat[base] + dflat[base] * cg
-            b = flat[base + ny] + dflat[base + ny] * cg
-            loss = s * (a + (b - a) * cf) if (t_gb != 0.0) or (w_gb != 0.0) else 0.0
-            mech = t_gb * w_gb
-            bus[0, k] = mech + loss + p[ACC_W] + 0.0
+            ci, cf = locate_cell(mx, mx_step, clipped, w_gb)
+            cj, cg = locate_cell(my, my_step, clipped, t_gb / s)
+            loss = map_loss(s, bilinear(flat, dflat, ny, ci, cf, cj, cg), t_gb, w_gb)
+            mech, elec = electric_power(t_gb, w_gb, loss)
+            bus[0, k] = elec + p[ACC_W] + 0.0  # (+ the auxiliaries' bus power: none in this pass)
             if driving[k]:  # the envelope and the limits: only a shortfall in traction misses the trace
-                fc = min(max(cf, 0.0), 1.0) if hold else cf
-                t_max = (hi_y[ci] + hi_dy[ci] * fc) * s
-                t_min = (lo_y[ci] + lo_dy[ci] * fc) * s
-                w_abs = abs(w_gb)
-                if w_abs > 0.0:
-                    t_max = min(t_max, p[P_MAX] / w_abs)
-                    t_min = max(t_min, -p[P_REGEN] / w_abs)
-                over_torque = (t_gb > t_max * (1 + tol_limit) + tol_limit) or (t_gb < t_min * (1 + tol_limit) - tol_limit)
-                over_power = (mech > p[P_MAX] * (1 + tol_limit)) or (-mech > p[P_REGEN] * (1 + tol_limit))
-                over_speed = w_abs > p[W_MAX] * (1 + tol_limit)
-                miss_drive[k] = miss_drive[k] or over_power or over_torque or over_speed
+                fc = held(cf) if hold else cf
+                t_max, t_min = power_limited(curve_at(hi_y, hi_dy, ci, fc) * s, curve_at(lo_y, lo_dy, ci, fc) * s,
+                                             abs(w_gb), p[P_MAX], p[P_REGEN])
+                miss_drive[k] = (miss_drive[k] or over_power(mech, p[P_MAX], p[P_REGEN])
+                                 or over_torque(t_gb, t_max, t_min) or over_speed(w_gb, p[W_MAX]))
             d = dt[0, k]
             regen = max(-mech, 0.0)
             e_motor += loss * d
@@ -247,13 +225,12 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             v_term = ocv - r * cur
             unserved = power - terminal if bad else 0.0
             if driving[k] and not missed:
-                discharging = terminal > 0.0
-                over_power = bad or power > p[P_DIS] or power < -p[P_CHG]
-                battery_power = (over_power and discharging) or unserved > 0.0
-                over_current = abs(cur) > p[I_MAX] and discharging
-                low_voltage = ((v_term < p[V_LOW]) or (v_term > p[V_HIGH])) and discharging
-                empty = ((soc < p[SOC_MIN] - 1e-12) or (soc > p[SOC_MAX] + 1e-12)) and discharging
-                missed = miss_drive[k] or battery_power or over_current or low_voltage or empty
+                # (the pack's flags as qsim.battery.rint.rint sets them)
+                b_power, b_current, b_voltage, b_soc = battery_misses(
+                    bad or power > p[P_DIS] or power < -p[P_CHG], unserved, abs(cur) > p[I_MAX],
+                    (v_term < p[V_LOW]) or (v_term > p[V_HIGH]), (soc < p[SOC_MIN] - 1e-12) or (soc > p[SOC_MAX] + 1e-12),
+                    terminal)
+                missed = miss_drive[k] or b_power or b_current or b_voltage or b_soc
             e_internal += internal * d
             e_coulombic += coulombic * d
             e_stored += stored * d
@@ -316,16 +293,16 @@ def arguments(veh, iv, m: int):
     cols[K_AERO], cols[CD_A], cols[CD_B] = k_aero, road.coastdown_a_n, road.coastdown_b_nspm
     cols[MG] = road.mass_kg * road.gravity_mps2
     cols[CR0], cols[CR1] = road.rolling_coefficient, road.rolling_coefficient_spm
-    cols[M_EFF], cols[GEARED] = road.mass_kg + moving_rot, geared
+    cols[MASS], cols[ROT], cols[GEARED] = road.mass_kg, moving_rot, geared
     cols[RADIUS] = wh.radius_m
-    cols[ADHESION_N] = wh.adhesion_coefficient * wh.driven_mass_kg * GRAVITY_MPS2 if adhesion else 0.0
+    cols[ADHESION_N] = adhesion_limit(wh.adhesion_coefficient, wh.driven_mass_kg) if adhesion else 0.0
     cols[FD_RATIO], cols[FD_ETA], cols[FD_SPIN] = veh.final_drive_ratio, fd.efficiency, fd.spin_loss_w
     cols[GB_RATIO], cols[GB_ETA], cols[GB_SPIN] = gr, gb.efficiency, gb.spin_loss_w
     cols[SHARE], cols[V_MIN] = veh.brakes.regen_share, veh.brakes.regen_min_speed_mps
     cols[SCALE], cols[P_MAX], cols[P_REGEN] = mo.torque_scale, mo.max_power_w, mo.max_regen_power_w
     cols[W_MAX], cols[T_REGEN] = mo.max_speed_radps, veh.regen_max_torque_nm
     cols[P_CHARGE] = b.max_charge_power_w + acc.electrical_power_w
-    cols[ACC_W] = acc.electrical_power_w + acc.mechanical_power_w
+    cols[ACC_W] = bus_load(acc.electrical_power_w, acc.mechanical_power_w)
     cols[ETA_C], cols[P_DIS], cols[P_CHG], cols[I_MAX] = b.eta_c, b.max_discharge_power_w, b.max_charge_power_w, \
         b.max_current_a
     cols[SOC_MIN], cols[SOC_MAX] = b.soc_min, b.soc_max

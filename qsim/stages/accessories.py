@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula
+
 F64 = NDArray[np.float64]
 
 
@@ -32,9 +34,23 @@ class AccessoryFlow:
     bus_power_w: F64  # electrical power drawn from the bus (electric)
 
 
+@formula
+def bus_load(electrical_w, mechanical_w):
+    """The bus-fed accessories' draw: electrical and (electrically driven) mechanical loads, W."""
+    return electrical_w + mechanical_w
+
+
+@formula
+def engine_load(electrical_w, mechanical_w, alternator_efficiency):
+    """(load, alternator loss, shaft power) of engine-driven accessories, W: the electrical loads
+    through the alternator, ``P_shaft = P_mech + P_el/η_alt``."""
+    alt_in = electrical_w / alternator_efficiency
+    return electrical_w + mechanical_w, alt_in - electrical_w, mechanical_w + alt_in
+
+
 def electric(p: AccessoryParams, like: F64) -> AccessoryFlow:
     """Bus-fed accessories (electric powertrains)."""
-    value = p.electrical_power_w + p.mechanical_power_w
+    value = bus_load(p.electrical_power_w, p.mechanical_power_w)
     shape = np.shape(like)
     if np.ndim(value) == 0 and len(shape) == 1:  # one run (np.full: a fraction of np.broadcast_to's fixed cost)
         load = np.full(shape, float(value))
@@ -48,7 +64,6 @@ def engine_driven(p: AccessoryParams, engine_on: NDArray[np.bool_]) -> Accessory
     """Engine-driven accessories; off while the engine is stopped."""
     el = np.where(engine_on, p.electrical_power_w, 0.0)
     mech = np.where(engine_on, p.mechanical_power_w, 0.0)
-    alt_in = el / p.alternator_efficiency
-    zero = np.zeros(np.shape(engine_on))
-    return AccessoryFlow(load_w=el + mech, alternator_loss_w=alt_in - el, shaft_power_w=mech + alt_in,
-                         bus_power_w=zero)
+    load, alternator, shaft = engine_load(el, mech, p.alternator_efficiency)
+    return AccessoryFlow(load_w=load, alternator_loss_w=alternator, shaft_power_w=shaft,
+                         bus_power_w=np.zeros(np.shape(engine_on)))

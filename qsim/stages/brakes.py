@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula, maximum, select
+
 F64 = NDArray[np.float64]
 
 
@@ -34,14 +36,32 @@ class BrakeFlow:
     friction_loss_w: F64  # ≥ 0
 
 
+@formula
+def recovers(t_wheel, v, v_min):
+    """Whether the powertrain takes part of the wheel torque back: braking at or above ``v_min``
+    (elsewhere its limit is not needed)."""
+    return (t_wheel < 0.0) & (v >= v_min)
+
+
+@formula
+def drive_torque(t_wheel, v, share, v_min, limit):
+    """The powertrain's part of the wheel torque: a braking torque's share down to the limit
+    ``limit`` (≤ 0) from ``v_min`` on, none below it; traction unchanged (N·m)."""
+    return select(t_wheel < 0.0, select(v >= v_min, maximum(share * t_wheel, limit), 0.0), t_wheel)
+
+
+@formula
+def friction_brakes(t_wheel, drive, w_wheel):
+    """(friction torque ``T_w − T_drive`` ≤ 0, its loss ``−T_fric·ω`` ≥ 0)."""
+    fric = t_wheel - drive
+    # −T_fric·ω written T_fric·(−ω): the same number (IEEE products are sign-symmetric), the negation
+    # on the speeds, which stacked variants share, (1, T), instead of on every variant's torques
+    return fric, fric * -w_wheel
+
+
 def split(p: BrakeParams, wheel_torque_nm: F64, wheel_speed_radps: F64, speed_mps: F64,
           regen_limit_nm: F64 | float) -> BrakeFlow:
     """Share the wheel torque between the powertrain and the friction brakes."""
-    braking = wheel_torque_nm < 0.0
-    regen_ok = speed_mps >= p.regen_min_speed_mps
-    recoverable = np.maximum(p.regen_share * wheel_torque_nm, regen_limit_nm)
-    drive = np.where(braking, np.where(regen_ok, recoverable, 0.0), wheel_torque_nm)
-    fric = wheel_torque_nm - drive
-    # −T_fric·ω written T_fric·(−ω): the same number (IEEE products are sign-symmetric), the negation
-    # on the speeds, which stacked variants share, (1, T), instead of on every variant's torques
-    return BrakeFlow(drive_torque_nm=drive, friction_torque_nm=fric, friction_loss_w=fric * -np.asarray(wheel_speed_radps))
+    drive = drive_torque(wheel_torque_nm, speed_mps, p.regen_share, p.regen_min_speed_mps, regen_limit_nm)
+    fric, loss = friction_brakes(wheel_torque_nm, drive, np.asarray(wheel_speed_radps))
+    return BrakeFlow(drive_torque_nm=drive, friction_torque_nm=fric, friction_loss_w=loss)

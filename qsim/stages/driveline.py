@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.maps import Map2D
+from qsim.kernels.compile import formula, select
 
 F64 = NDArray[np.float64]
 
@@ -50,6 +51,40 @@ def _spinless(p: GearStageParams) -> bool:
     return np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
 
 
+@formula
+def efficiency_torque(ideal, t_out, eta):
+    """Input torque of a constant-efficiency stage from the ideal ``T_o/i``: ``/η`` when power flows
+    to the wheels (``T_o ≥ 0``), ``·η`` when it flows back."""
+    return select(t_out >= 0.0, ideal / eta, ideal * eta)
+
+
+@formula
+def stage_losses(t_in, w_in, t_out, w_out, spin_w, spinless):
+    """(input torque with the spin loss's ``P_spin/ω_i`` while turning, loss ``T_i·ω_i − T_o·ω_o +
+    P_spin``); ``spinless``: no spin loss (one scalar zero), the torque as it is."""
+    if spinless:
+        return t_in, t_in * w_in - t_out * w_out
+    turning = w_in > 0.0
+    spin = select(turning, spin_w / select(turning, w_in, 1.0), 0.0)
+    return t_in + spin, t_in * w_in - t_out * w_out + select(turning, spin_w, 0.0)
+
+
+@formula
+def constant_efficiency_stage(t_out, w_out, ratio, eta, spin_w, spinless):
+    """(input torque, input speed, loss) of a constant-efficiency gear stage (the module text)."""
+    w_in = w_out * ratio
+    t_in = efficiency_torque(t_out / ratio, t_out, eta)
+    t, loss = stage_losses(t_in, w_in, t_out, w_out, spin_w, spinless)
+    return t, w_in, loss
+
+
+@formula
+def reflected_limit(limit, ratio, eta):
+    """A (regenerating) input torque limit seen at the output: ``·i/η`` when negative, else ``·i·η``."""
+    reflected = limit * ratio  # (once, for both branches: the same numbers)
+    return select(limit < 0.0, reflected / eta, reflected * eta)
+
+
 def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed_out_radps: F64) -> GearFlow:
     """Input torque, speed and loss of a gear stage for the given output."""
     spinless = _spinless(p)
@@ -58,19 +93,16 @@ def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed
         # formulas below give too, bit for bit, without their eight array passes
         return GearFlow(input_torque_nm=torque_out_nm, input_speed_radps=speed_out_radps,
                         loss_w=np.zeros(np.broadcast_shapes(np.shape(torque_out_nm), np.shape(speed_out_radps))))
-    w_in = speed_out_radps * ratio
-    ideal = torque_out_nm / ratio
-    if p.loss_map is not None:
-        t_in = ideal + np.abs(p.loss_map(w_in, ideal))
-    else:
-        t_in = np.where(torque_out_nm >= 0.0, ideal / p.efficiency, ideal * p.efficiency)
-    if spinless:
-        return GearFlow(input_torque_nm=t_in, input_speed_radps=w_in, loss_w=t_in * w_in - torque_out_nm * speed_out_radps)
-    turning = w_in > 0.0
     with np.errstate(over="ignore"):  # (a subnormal speed: an infinite spin torque, its power stays P_spin)
-        spin = np.where(turning, p.spin_loss_w / np.where(turning, w_in, 1.0), 0.0)
-    loss = t_in * w_in - torque_out_nm * speed_out_radps + np.where(turning, p.spin_loss_w, 0.0)
-    return GearFlow(input_torque_nm=t_in + spin, input_speed_radps=w_in, loss_w=loss)
+        if p.loss_map is None:
+            t_in, w_in, loss = constant_efficiency_stage(torque_out_nm, speed_out_radps, ratio, p.efficiency,
+                                                         p.spin_loss_w, spinless)
+        else:
+            w_in = speed_out_radps * ratio
+            ideal = torque_out_nm / ratio
+            t_in, loss = stage_losses(ideal + np.abs(p.loss_map(w_in, ideal)), w_in, torque_out_nm,
+                                      speed_out_radps, p.spin_loss_w, spinless)
+    return GearFlow(input_torque_nm=t_in, input_speed_radps=w_in, loss_w=loss)
 
 
 def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limit_nm: F64) -> F64:
@@ -83,5 +115,4 @@ def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limi
         return input_torque_limit_nm  # (what the formula below gives, without its passes)
     if p.loss_map is not None:
         return input_torque_limit_nm * ratio
-    reflected = input_torque_limit_nm * ratio  # (once, for both branches: the same numbers)
-    return np.where(input_torque_limit_nm < 0.0, reflected / p.efficiency, reflected * p.efficiency)
+    return reflected_limit(input_torque_limit_nm, ratio, p.efficiency)

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.core.feasibility import exceeds
 from qsim.core.maps import Curve, Map2D
+from qsim.kernels.compile import formula, maximum, minimum, select
 
 F64 = NDArray[np.float64]
 
@@ -105,20 +105,57 @@ def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F6
         p.max_power_w == np.inf and p.max_regen_power_w == np.inf
     if unlimited:  # no power limits beyond the envelope curves: P/ω = ∞ changes nothing
         return t_max, t_min
-    safe_w = np.where(w > 0.0, w, 1.0)
-    t_max = np.where(w > 0.0, np.minimum(t_max, p.max_power_w / safe_w), t_max)
-    t_min = np.where(w > 0.0, np.maximum(t_min, -p.max_regen_power_w / safe_w), t_min)
-    return t_max, t_min
+    return power_limited(t_max, t_min, w, p.max_power_w, p.max_regen_power_w)
 
 
-def regen_torque_limit(min_torque_nm: F64, speed_radps: F64, max_regen_torque_nm: float,
-                       charge_power_w: float) -> F64:
+@formula
+def power_limited(t_max, t_min, w_abs, p_max, p_regen):
+    """The envelope ``(T_max, T_min)`` at speed ``|ω|`` with the power limits ``T ≤ P_max/ω``,
+    ``T ≥ −P_regen/ω`` (at standstill the envelope alone)."""
+    turning = w_abs > 0.0
+    safe_w = select(turning, w_abs, 1.0)
+    return (select(turning, minimum(t_max, p_max / safe_w), t_max),
+            select(turning, maximum(t_min, -p_regen / safe_w), t_min))
+
+
+@formula
+def regen_torque_limit(min_torque_nm, speed_radps, max_regen_torque_nm, charge_power_w):
     """The most negative machine torque regeneration may use (N·m): the machine's own limit, the
     brake settings' ``max_regen_torque_nm`` and what the bus can absorb (``charge_power_w``: the
     battery's charge power plus the accessories' draw; machine losses neglected, which is conservative)."""
     turning = speed_radps > 0
-    return np.maximum(np.maximum(min_torque_nm, -max_regen_torque_nm),
-                      np.where(turning, -charge_power_w / np.where(turning, speed_radps, 1.0), 0.0))
+    return maximum(maximum(min_torque_nm, -max_regen_torque_nm),
+                      select(turning, -charge_power_w / select(turning, speed_radps, 1.0), 0.0))
+
+
+@formula
+def map_loss(scale, loss, torque_nm, speed_radps):
+    """The scaled map loss ``s·P_loss(ω, T/s)`` (``loss``: the map at ``T/s``) of an active machine;
+    a machine at rest with no torque is inactive (the map's (0, 0) point is interpolated from its
+    neighbours, see efficiency_to_loss, and would otherwise dissipate power while parked)."""
+    return select((torque_nm != 0.0) | (speed_radps != 0.0), scale * loss, 0.0)
+
+
+#: the relative (and, for torque, absolute) tolerance of the envelope checks
+TOL = 1e-9
+
+
+@formula
+def over_torque(torque_nm, t_max, t_min):
+    """Whether the torque is outside the envelope ``[T_min, T_max]``."""
+    return (torque_nm > t_max * (1 + TOL) + TOL) | (torque_nm < t_min * (1 + TOL) - TOL)
+
+
+@formula
+def over_power(mech_w, p_max, p_regen):
+    """Whether the shaft power exceeds the motoring or the generating power limit."""
+    return (mech_w > p_max * (1 + TOL)) | (-mech_w > p_regen * (1 + TOL))
+
+
+@formula
+def over_speed(speed_radps, w_max):
+    """Whether the speed exceeds the machine's maximum."""
+    return abs(speed_radps) > w_max * (1 + TOL)
 
 
 def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> F64:
@@ -126,12 +163,9 @@ def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> 
     located, :func:`locate`)."""
     if p.model == "map":
         s = p.torque_scale
-        # a machine at rest with no torque is inactive: the map's (0, 0) point is interpolated from
-        # its neighbours (see efficiency_to_loss) and would otherwise dissipate power while parked
-        active = (torque_nm != 0.0) | (speed_radps != 0.0)
         t = torque_nm / s
-        loss = p.loss_map(speed_radps, t) if cells is None else p.loss_map.at_x(cells, t)
-        return np.where(active, s * loss, 0.0)
+        return map_loss(s, p.loss_map(speed_radps, t) if cells is None else p.loss_map.at_x(cells, t),
+                        torque_nm, speed_radps)
     if p.model == "loss_model":
         w = speed_radps
         active = (torque_nm != 0.0) | (w != 0.0)
@@ -157,12 +191,25 @@ def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
     """
     t_max, t_min = torque_limits(p, speed_radps, cells) if limits is None else limits
     loss = loss_power(p, speed_radps, torque_nm, cells)
-    mech = torque_nm * speed_radps
-    tol = 1e-9
+    mech, elec = electric_power(torque_nm, speed_radps, loss)
+    # (a limit of +∞, none set, is never exceeded: those comparison passes are skipped)
+    none = np.zeros(np.shape(mech), dtype=bool)
+    unlimited = _infinite(p.max_power_w) and _infinite(p.max_regen_power_w)
     return MotorFlow(
-        torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=mech, elec_power_w=mech + loss,
+        torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=mech, elec_power_w=elec,
         loss_w=loss, max_torque_nm=t_max, min_torque_nm=t_min,
-        over_torque=(torque_nm > t_max * (1 + tol) + tol) | (torque_nm < t_min * (1 + tol) - tol),
-        over_power=exceeds(mech, p.max_power_w * (1 + tol)) | exceeds(-mech, p.max_regen_power_w * (1 + tol)),
-        over_speed=exceeds(speed_radps, p.max_speed_radps * (1 + tol), magnitude=True),
+        over_torque=over_torque(torque_nm, t_max, t_min),
+        over_power=none if unlimited else over_power(mech, p.max_power_w, p.max_regen_power_w),
+        over_speed=none if _infinite(p.max_speed_radps) else over_speed(speed_radps, p.max_speed_radps),
     )
+
+
+def _infinite(limit) -> bool:
+    return np.ndim(limit) == 0 and limit == np.inf
+
+
+@formula
+def electric_power(torque_nm, speed_radps, loss_w):
+    """(shaft power ``T·ω``, electric power ``T·ω + P_loss``), W."""
+    mech = torque_nm * speed_radps
+    return mech, mech + loss_w

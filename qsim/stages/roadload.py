@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula, select
+
 F64 = NDArray[np.float64]
 GRAVITY_MPS2 = 9.80665
 
@@ -65,45 +67,96 @@ class RoadLoad:
     geared_inertia_power_w: F64 | float = 0.0  # rotating parts behind the gearbox, seen through the gear
 
 
+@formula
+def aero_force(k_aero, v_air):
+    """Aerodynamic drag ``k·v_air·|v_air|`` (``k``: ½ρC_dA, or the coast-down C), N."""
+    return k_aero * v_air * abs(v_air)
+
+
+@formula
+def rolling_force(mg, cos_g, c_r0, c_r1, v):
+    """Rolling resistance ``(m·g·cos θ)·(c_r0 + c_r1·v)`` while moving, else 0, N. (Masked before the
+    mass multiplies in, so stacked variants' masses take one pass: +0 where at rest.)"""
+    return (mg * cos_g) * select(v > 0.0, c_r0 + c_r1 * v, 0.0)
+
+
+@formula
+def coastdown_rolling_force(a, b, cos_g, v):
+    """The coast-down curve's ``(A + B·v)·cos θ`` while moving, else 0, N (measured on the level, it
+    scales with the tyres' normal load)."""
+    return select(v > 0.0, (a + b * v) * cos_g, 0.0)
+
+
+@formula
+def grade_force(mg, sin_g):
+    """The slope's force ``(m·g)·sin θ``, N."""
+    return mg * sin_g
+
+
+@formula
+def inertia_force(mass, rotating_mass, accel):
+    """Inertia of the translating and rotating masses ``(m + m_rot)·a``, N."""
+    return (mass + rotating_mass) * accel
+
+
+@formula
+def tractive_force(aero, rolling, grade, inertia):
+    """The wheels' tractive force, N (aero + rolling is never −0, so a grade of +0 changes no bit)."""
+    return aero + rolling + grade + inertia
+
+
+@formula
+def line_power(force, v):
+    """A road-load line's power, force × mean speed, W."""
+    return force * v
+
+
+@formula
+def kinetic_power(inertia, v, geared):
+    """The kinetic line: the inertial power less that of the geared rotating parts (``geared``), W."""
+    return inertia * v - geared
+
+
+@formula
+def geared_inertia_power(geared_mass, accel, v):
+    """Inertial power of the rotating parts seen through the gear, W."""
+    return geared_mass * accel * v
+
+
 def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64, wind_mps: F64) -> RoadLoad:
     """Forces and powers of the road load per interval (see the module docstring)."""
     v = speed_mps
     v_air = v + wind_mps
-    moving = v > 0.0
     # a level road (most cycles): cos θ = 1 and sin θ = 0 exactly, so the trigonometry is skipped
     level = not (grade_rad.any() if isinstance(grade_rad, np.ndarray) else np.any(grade_rad))
     cos_g = 1.0 if level else np.cos(grade_rad)
-    sin_g = None if level else np.sin(grade_rad)
+    mg = p.mass_kg * p.gravity_mps2
     if p.model == "coastdown":
-        aero = p.coastdown_c_ns2pm2 * v_air * np.abs(v_air)
-        # A + B·v is measured on the level; it scales with the tyres' normal load (cos θ)
-        rolling = np.where(moving, (p.coastdown_a_n + p.coastdown_b_nspm * v) * cos_g, 0.0)
+        aero = aero_force(p.coastdown_c_ns2pm2, v_air)
+        rolling = coastdown_rolling_force(p.coastdown_a_n, p.coastdown_b_nspm, cos_g, v)
     else:
-        aero = 0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2 * v_air * np.abs(v_air)
-        # (m·g·cosθ)·(c_r0 + c_r1·v), zero at standstill: masked before the mass multiplies in, so
-        # stacked variants' masses take one pass (the same product where moving, +0 elsewhere)
-        rolling = (p.mass_kg * p.gravity_mps2 * cos_g) * np.where(
-            moving, p.rolling_coefficient + p.rolling_coefficient_spm * v, 0.0)
-    inertia = (p.mass_kg + p.rotating_mass_kg) * accel_mps2
+        aero = aero_force(0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2, v_air)
+        rolling = rolling_force(mg, cos_g, p.rolling_coefficient, p.rolling_coefficient_spm, v)
+    inertia = inertia_force(p.mass_kg, p.rotating_mass_kg, accel_mps2)
     if level:  # no grade force: one zero array (a read-only view for stacked variants) for it and its power
         m_shape, shape = np.shape(p.mass_kg), np.shape(v)
         if m_shape and m_shape != shape:  # (stacked variants' masses)
             shape = np.broadcast_shapes(m_shape, shape)
         grade = grade_power = np.zeros(shape) if len(shape) <= 1 else np.broadcast_to(0.0, shape)
-        total = aero + rolling + inertia  # (aero + rolling is never −0, so adding the zero changes no bit)
+        total = tractive_force(aero, rolling, 0.0, inertia)
     else:
-        grade = p.mass_kg * p.gravity_mps2 * sin_g
-        grade_power = grade * v
-        total = aero + rolling + grade + inertia
-    inertia_power = inertia * v
+        grade = grade_force(mg, np.sin(grade_rad))
+        grade_power = line_power(grade, v)
+        total = tractive_force(aero, rolling, grade, inertia)
+    inertia_power = line_power(inertia, v)
     if p.fixed_rotating_mass_kg is None:
         geared = 0.0
     else:
         geared_mass = p.rotating_mass_kg - p.fixed_rotating_mass_kg
-        geared = geared_mass * accel_mps2 * v
+        geared = geared_inertia_power(geared_mass, accel_mps2, v)
         # (one gear: nothing is geared, geared is ±0, and subtracting it changes no nonzero power)
         if np.ndim(geared_mass) or geared_mass != 0.0:
-            inertia_power = inertia_power - geared
+            inertia_power = kinetic_power(inertia, v, geared)
     return RoadLoad(aero_force_n=aero, rolling_force_n=rolling, grade_force_n=grade, inertia_force_n=inertia,
-                    total_force_n=total, aero_power_w=aero * v, rolling_power_w=rolling * v,
+                    total_force_n=total, aero_power_w=line_power(aero, v), rolling_power_w=line_power(rolling, v),
                     grade_power_w=grade_power, inertia_power_w=inertia_power, geared_inertia_power_w=geared)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula
 from qsim.stages.roadload import GRAVITY_MPS2
 
 F64 = NDArray[np.float64]
@@ -34,14 +35,33 @@ class WheelFlow:
     over_adhesion: NDArray[np.bool_]
 
 
+@formula
+def wheel_state(force, v, radius):
+    """(torque ``F·r``, speed ``v/r``, power) at the wheel."""
+    torque = force * radius
+    speed = v / radius
+    return torque, speed, torque * speed
+
+
+@formula
+def adhesion_limit(mu, driven_mass):
+    """The most tractive force the driven wheels transmit, ``μ·m_driven·g``, N."""
+    return mu * driven_mass * GRAVITY_MPS2
+
+
+@formula
+def over_adhesion(force, limit):
+    """Whether the tractive force exceeds the adhesion limit."""
+    return force > limit
+
+
 def wheel(p: WheelParams, force_n: F64, speed_mps: F64) -> WheelFlow:
-    torque = force_n * p.radius_m
-    speed = speed_mps / p.radius_m
+    torque, speed, power = wheel_state(force_n, speed_mps, p.radius_m)
     if p.adhesion_coefficient is None:
         limit: F64 | float = np.inf
         over = np.zeros(np.shape(force_n), dtype=bool)
     else:
-        limit = p.adhesion_coefficient * p.driven_mass_kg * GRAVITY_MPS2
-        over = force_n > limit
-    return WheelFlow(force_n=force_n, torque_nm=torque, speed_radps=speed, power_w=torque * speed,
+        limit = adhesion_limit(p.adhesion_coefficient, p.driven_mass_kg)
+        over = over_adhesion(force_n, limit)
+    return WheelFlow(force_n=force_n, torque_nm=torque, speed_radps=speed, power_w=power,
                      adhesion_limit_n=limit, over_adhesion=over)

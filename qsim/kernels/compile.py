@@ -1,0 +1,129 @@
+"""One source for a stage's per-element physics: the array passes and the compiled loops.
+
+A stage's formula is a plain Python function of element-wise operations only (arithmetic,
+comparisons, ``abs``, ``np.sqrt``, ``np.maximum``/``np.minimum``, indexing a table) with branches
+written :func:`select` (``np.where`` on arrays) and structure flags (a Python ``if`` on a
+parameter that is the same for every element). Marked :func:`formula`, it is what the array stage
+calls with whole arrays, and what a compiled kernel (:mod:`qsim.kernels.bev`, :mod:`qsim.kernels.gear`)
+calls with scalars: :func:`compiled` registers every formula with numba (an ``overload`` whose
+implementation is the function itself), so a kernel — and a formula calling another — compiles the
+same source. Edit a formula and both paths follow.
+
+numba's on-disk cache keys a kernel on its own file only, not on the functions it compiles in.
+:func:`salt` hashes the source files of every registered formula (and the other files a kernel
+names), and :func:`kernel` puts that hash in the kernel's name, so the cache never serves a kernel
+compiled from older formulas: an edit compiles once into a new cache entry.
+
+This module imports numba only inside :func:`compiled` and :func:`kernel`: the array path never does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import inspect
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+#: the formulas, in the order they were defined
+FORMULAS: list = []
+_registered: set = set()
+
+
+def formula(fn):
+    """Mark ``fn`` a stage formula (returned unchanged: the array path calls it as it is)."""
+    FORMULAS.append(fn)
+    return fn
+
+
+def select(cond, a, b):
+    """``a`` where ``cond``, else ``b``, element-wise (``np.where``); compiled, the scalar conditional."""
+    return np.where(cond, a, b)
+
+
+def maximum(a, b):
+    """``np.maximum`` (NaN-propagating); compiled, the scalar comparison."""
+    return np.maximum(a, b)
+
+
+def minimum(a, b):
+    """``np.minimum`` (NaN-propagating); compiled, the scalar comparison."""
+    return np.minimum(a, b)
+
+
+def to_index(x):
+    """``x`` (≥ 0) truncated to an index: ``astype(np.intp)`` of an array; compiled, ``int(x)``."""
+    return np.asarray(x).astype(np.intp)
+
+
+def _scalar_select(cond, a, b):
+    return a if cond else b
+
+
+def _scalar_maximum(a, b):
+    return a if (a >= b or a != a) else b
+
+
+def _scalar_minimum(a, b):
+    return a if (a <= b or a != a) else b
+
+
+def _scalar_index(x):
+    return int(x)
+
+
+def compiled():
+    """Register every formula (and :func:`select`, :func:`to_index`) with numba, so that compiled code
+    calling them compiles their source; returns the ``numba`` module. Idempotent."""
+    import numba
+    from numba.core.errors import NumbaIRAssumptionWarning
+    from numba.extending import overload
+
+    # (a pedantic internal check of numba's that inlining a formula's branches trips; the code is sound)
+    warnings.filterwarnings("ignore", category=NumbaIRAssumptionWarning)
+
+    def own(fn, impl):
+        if fn not in _registered:
+            _registered.add(fn)
+
+            def typer(*args):
+                return impl
+
+            typer.__signature__ = inspect.signature(fn)  # (numba matches it against the implementation's)
+            overload(fn, inline="always", jit_options={"error_model": "numpy"})(typer)
+
+    own(select, _scalar_select)
+    own(to_index, _scalar_index)
+    own(maximum, _scalar_maximum)
+    own(minimum, _scalar_minimum)
+    for fn in FORMULAS:
+        own(fn, fn)
+    return numba
+
+
+def salt(*extra_modules: str) -> str:
+    """A short hash of the source files of every registered formula and of ``extra_modules``
+    (dotted names of other modules compiled into a kernel, e.g. ``qsim.kernels.rint``)."""
+    files = {Path(sys.modules[fn.__module__].__file__) for fn in FORMULAS}
+    files |= {Path(sys.modules[name].__file__) for name in extra_modules}
+    files.add(Path(__file__))
+    h = hashlib.sha1()
+    for f in sorted(files):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def kernel(*extra_modules: str, **options):
+    """Decorator: ``numba.njit(cache=True, **options)`` of the kernel, named with :func:`salt` (the
+    cache entry is the name's: a changed formula gets a new one)."""
+    numba = compiled()
+    tag = salt(*extra_modules)
+
+    def wrap(fn):
+        fn.__qualname__ = f"{fn.__qualname__}_{tag}"
+        return numba.njit(cache=True, **options)(fn)
+
+    return wrap
