@@ -2,14 +2,22 @@
 
 The reference is the array chain on the same stacked variants (:func:`qsim.sweeps.variants.evaluate_stacked`
 with the battery's compiled SOC solver, which the pass calls itself), and a single run per variant.
-The pass repeats the stages' operations in their order, so every interval's value of every audit
-line (and of the battery's chemical and terminal power, the regenerated and the traction power) must
-be the array chain's to the bit, and which variants miss the trace must agree; the totals then differ
-by the order of summation only (a sequential sum against a matrix–vector product: 1e-12 relative,
-1e-6 J absolute for lines that sum to about zero, as in ``tests/test_sweep_variants.py``). Checked for
-both bundled vehicles the pass applies to, on every bundled cycle, with each option it repeats, on
-grade and wind, where variants miss the trace, and for random variants. A stage whose equations
-change without the pass following fails here.
+The pass calls the stages' own formulas (:mod:`qsim.kernels.compile`) with scalars where the chain calls
+them with arrays, so the two agree to round-off. The tolerance, per variant:
+
+* every interval's energy on every line (power × Δt; the audit lines, the regenerated and the traction
+  power) within 1e-12 of the run's throughput (:attr:`qsim.core.audit.Audit.throughput_j`, the energy
+  that passes through the car): round-off of the stages' sums is ~1e-16 of their terms, and no
+  term of a line exceeds the throughput;
+* the battery's lines (and the SOC) within 10× the SOC solver's tolerance :data:`SOC_TOL` (the
+  solver stops within that share of each interval's current, and a bus demand differing by round-off
+  may stop it one iteration apart), relative to the interval's chemical power (the line's scale);
+* the totals within 1e-12 of the throughput (the summation order differs: a sequential sum against a
+  matrix–vector product);
+* which variants miss the trace: the same (the limit checks keep 1e-9 margins, far above round-off).
+
+Checked for both bundled vehicles the pass applies to, on every bundled cycle, with each option it
+repeats, on grade and wind, where variants miss the trace, and for random variants.
 """
 
 from __future__ import annotations
@@ -34,6 +42,23 @@ from qsim.kernels import bev as bev_kernel  # noqa: E402
 
 CYCLES = bundled_names("cycles")
 AUDIT_LINES = bev_kernel.LINES[:13]
+#: lines the battery model computes (held to the SOC solver's tolerance)
+BATTERY_LINES = ("battery_internal", "battery_coulombic", "battery_stored", "unserved", "chemical", "terminal",
+                 "stored_magnitude")
+SOC_TOL = 1e-10  # (the tolerance totals_pass hands qsim.kernels.rint.soc_path)
+REL = 1e-12  # of the throughput
+
+
+def assert_lines_close(got, ref, dt, throughput, chemical, name):
+    """``got`` and ``ref`` (M, T) powers of line ``name`` within the module's tolerance."""
+    floor = REL * throughput[:, None]
+    err = np.abs(got - ref) * dt
+    if name in BATTERY_LINES:
+        bound = floor + 10 * SOC_TOL * np.abs(chemical) * dt
+    else:
+        bound = floor
+    worst = np.unravel_index(np.argmax(err - bound), err.shape)
+    assert np.all(err <= bound), (name, worst, got[worst], ref[worst])
 
 
 def _group(name, variants, extra=None):
@@ -72,13 +97,16 @@ def _check_lines(group, cyc, monkeypatch):
                regen=np.maximum(-flows.motor.mech_power_w, 0.0), traction=np.maximum(flows.wheel.power_w, 0.0),
                stored_magnitude=np.abs(b.stored_power_w))
     assert set(flows.power_w) == set(AUDIT_LINES)  # (a line the chain adds must be added to the pass)
+    throughput = np.broadcast_to(au.throughput_j, (m,))
+    dt = np.asarray(iv.dt_s, dtype=float).reshape(1, -1)
+    chemical = np.broadcast_to(b.chemical_power_w, shape)
     for k in bev_kernel.LINES:
-        np.testing.assert_array_equal(lines[k], np.broadcast_to(ref[k], shape), err_msg=k)
+        assert_lines_close(lines[k], np.broadcast_to(ref[k], shape), dt, throughput, chemical, k)
     np.testing.assert_array_equal(missed, np.broadcast_to(flows.limits.missed, shape).any(axis=-1))
-    np.testing.assert_array_equal(tot["soc_end"], np.broadcast_to(b.soc, shape)[:, -1])
+    np.testing.assert_allclose(tot["soc_end"], np.broadcast_to(b.soc, shape)[:, -1], rtol=0, atol=10 * SOC_TOL)
     for k in AUDIT_LINES:
-        np.testing.assert_allclose(tot[f"{k}_j"], np.broadcast_to(au.energy_j[k], (m,)), rtol=1e-12, atol=1e-6,
-                                   err_msg=k)
+        tol = REL * throughput + (10 * SOC_TOL * np.abs(tot["chemical_j"]) if k in BATTERY_LINES else 0.0)
+        assert np.all(np.abs(tot[f"{k}_j"] - np.broadcast_to(au.energy_j[k], (m,))) <= tol), k
     return tot, missed, flows, au
 
 
@@ -94,9 +122,14 @@ def _check_sweep(group, cyc, monkeypatch):
         if a.dtype == object:
             assert list(a) == list(b), c
         elif c == "balance_residual_j":  # round-off of ~1e7 J, both
-            assert np.all(np.abs(a) < 1e-12 * got["throughput_j"]), c
-        else:
-            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-6, err_msg=c)
+            assert np.all(np.abs(a) < REL * got["throughput_j"]), c
+        else:  # energies to 1e-12 of the throughput (the battery's to 10× the SOC solver's tolerance of it)
+            battery = "battery" in c or c.startswith(("soc", "electric", "source_unserved"))
+            if c.endswith("_j"):
+                atol = (REL + (10 * SOC_TOL if battery else 0.0)) * ref["throughput_j"]
+                assert np.all((np.abs(a - b) <= atol) | (np.isnan(a) & np.isnan(b))), c  # (NaN: not defined, both)
+            else:  # (rates, the SOC, the trace-miss figures)
+                np.testing.assert_allclose(a, b, rtol=10 * SOC_TOL if battery else REL, atol=10 * SOC_TOL, err_msg=c)
     return got
 
 
