@@ -85,6 +85,13 @@ def bilinear(flat, dflat, ny, i, fx, j, fy):
 
 
 @formula
+def along(col, i, f):
+    """A column of values over the first axis (``col``) interpolated in cell ``i`` at fraction ``f``."""
+    a = col[i]
+    return a + (col[i + 1] - a) * f
+
+
+@formula
 def held(f):
     """A fraction held within [0, 1] (a curve constant beyond its ends)."""
     return minimum(maximum(f, 0.0), 1.0)
@@ -163,8 +170,7 @@ class Map2D:
             base = np.arange(self.x.size) * self.y.size + j
             col = cols[y] = self._flat[base] + self._dflat[base] * fy
         i, fx, _ = x_cells
-        a = col[i]
-        return a + (col[i + 1] - a) * fx
+        return along(col, i, fx)
 
     def with_policy(self, policy: str) -> "Map2D":
         return replace(self, policy=policy)

@@ -10,12 +10,13 @@ index per interval. The chain then evaluates that gear alone with its array stag
 gear column or a shift schedule (:func:`qsim.powertrains.common.in_gear`), so every reported number still comes
 from the array stages; this pass decides nothing else.
 
-The pass repeats the array stages' operations in their order (road load, wheel, engine-braking limit,
-brake split, final drive, gearbox, clutch, accessories' torque, fuel map with cut-off, envelope), so
-its costs are the same floating-point numbers and the chosen gears are the array pass's: the same
-gear in every interval, hence the same run to the bit. ``tests/test_gear_kernel.py`` checks it on
-every bundled cycle, with each engine and driveline option and with random vehicles; change a stage
-and that test tells whether this pass must follow.
+The physics is the stages' own: the pass calls their formulas (:mod:`qsim.kernels.compile`) with
+scalars (road load, wheel, engine-braking limit, brake split, final drive, gearbox, clutch, fuel map
+with cut-off, envelope, the cost and the tie rule of :func:`qsim.stages.gearbox.choose`), so its
+costs agree with the array pass's to round-off, and gears whose costs tie within
+:data:`qsim.stages.gearbox.TIE` go to the lower gear in both. ``tests/kernels/test_gear_kernel.py``
+checks it on every bundled cycle, with each engine and driveline option and with random vehicles.
+Its numba cache is keyed on the formulas' sources (:func:`qsim.kernels.compile.kernel`).
 
 Configurations outside its scope return ``None`` from :func:`choose` and the array pass runs:
 stacked design variants (operating points or parameters with more than one row), a gearbox or final
@@ -27,15 +28,23 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
-from qsim.stages.driveline import _direct
-from qsim.core.maps import _uniform_step
-from qsim.stages.roadload import GRAVITY_MPS2
+from qsim.core.maps import _uniform_step, along, bilinear, curve_at, held, locate_cell
+from qsim.kernels.compile import formula, kernel
+from qsim.stages.accessories import engine_load
+from qsim.stages.brakes import drive_torque, recovers
+from qsim.stages.clutch import clutch_closes, clutch_state
+from qsim.stages.driveline import _direct, constant_efficiency_stage, reflected_limit
+from qsim.stages.engine import (engine_braking, engine_over_speed, engine_over_torque, fuel_cut_off,
+                                scaled_fuel_rate, shared_firing)
+from qsim.stages.gearbox import fuel_cost, penalised, tie
+from qsim.stages.roadload import (aero_force, coastdown_rolling_force, grade_force, inertia_force, rolling_force,
+                                  tractive_force)
+from qsim.stages.wheel import adhesion_limit, over_adhesion, wheel_state
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@formula
 def _interp(x, xp, fp, step):
     """``numpy.interp(x, xp, fp)`` for one ``x``, the operations of numpy's C loop; the segment is
     found from a guess ``(x − xp[0])/step`` (``step``: the axis's, if uniform, else 0: a search)."""
@@ -70,40 +79,19 @@ def _interp(x, xp, fp, step):
     return y
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _locate(axis, step, clipped, q):
-    """:func:`qsim.core.maps._locate` for one query: (cell, fraction)."""
-    n = axis.shape[0]
-    if clipped:
-        q = min(max(q, axis[0]), axis[n - 1])
-    if step > 0.0:
-        pos = (q - axis[0]) * (1.0 / step)
-        i = int(min(pos, n - 2)) if clipped else int(min(max(pos, 0.0), n - 2))
-        return i, pos - i
-    lo, hi = 0, n  # searchsorted(axis, q, side="right") - 1
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if axis[mid] <= q:
-            lo = mid + 1
-        else:
-            hi = mid
-    i = min(max(lo - 1, 0), n - 2)
-    x0 = axis[i]
-    return i, (q - x0) / (axis[i + 1] - x0)
-
-
-@numba.njit(cache=True, nogil=True)
+@kernel(nogil=True, error_model="numpy")
 def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wheel, fd, ratios, gb_eff, gb, brake,
-             eng, fx, fx_step, fy, fy_step, flat, dflat, col0, tq_x, tq_y, tq_dy, tq_step, dr_x, dr_y, dr_dy, dr_step, cost, bad, out):
+             eng, fx, fx_step, fy, fy_step, flat, dflat, col0, tq_x, tq_y, tq_dy, tq_step, dr_x, dr_y, dr_dy, dr_step,
+             cost, bad, out):
     """The ``min_fuel`` gear index of each interval into ``out`` (T,) (see the module text), the
-    costs (fuel rate + 1e-9·engine speed) and infeasibility per gear and interval into ``cost`` and
+    costs (:func:`qsim.stages.gearbox.fuel_cost`) and infeasibility per gear and interval into ``cost`` and
     ``bad`` (G, T): the array pass's ``choose`` arguments (a cost not computed, of a gear infeasible
     anyway, is +∞).
 
     ``level``: no grade anywhere; ``road``: (coastdown?, aero factor ½ρC_dA or C, A, B, m·g, c_r0, c_r1, m);
     ``wheel``: (r, adhesion?, adhesion limit); ``fd``: (ratio, η, spin W, direct?); ``gb_eff``: η per
-    gear, or one for all; ``gb``: (η of the first gear, spin W); ``brake``: (share, v_min); ``eng``: (idle, launch, accessory shaft W on,
-    off, torque scale, idle fuel?, idle fuel g/s, fuel cut?, stop at standstill?, max speed,
+    gear, or one for all; ``gb``: (η of the first gear, spin W); ``brake``: (share, v_min); ``eng``: (idle, launch,
+    accessory shaft W on, off, torque scale, idle fuel?, idle fuel g/s, fuel cut?, stop at standstill?, max speed,
     clipped map?, shared axis?, curves held (extrapolating map)?).
     """
     t_n = speed.shape[0]
@@ -114,25 +102,26 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
     gb_eta0, gb_spin = gb
     share, v_min = brake
     idle, w_launch, acc_on, acc_off, scale, has_idle_rate, idle_rate, fuel_cut, stop, w_max, clipped, shared, hold = eng
-    w_close = max(idle, w_launch)
     unscaled = scale == 1.0
+    fd_spinless, gb_spinless = fd_spin == 0.0, gb_spin == 0.0
     ny = fy.shape[0]
     # what every gear shares: the road load but for the inertia, the wheel speed, the accessories
-    resist = np.empty(t_n)
+    aero = np.empty(t_n)
+    rolling = np.empty(t_n)
+    grade = np.zeros(t_n)
     w_wheel = np.empty(t_n)
     p_acc = np.empty(t_n)
     rest = np.empty(t_n, dtype=np.bool_)
     for k in range(t_n):
         v = speed[k]
-        v_air = v + wind[k]
-        moving = v > 0.0
-        aero = k_aero * v_air * abs(v_air)  # (k_aero: ½ρC_dA, or the coast-down C)
+        aero[k] = aero_force(k_aero, v + wind[k])
         if coastdown:
-            rolling = (cd_a + cd_b * v) * grade_cos[k] if moving else 0.0
+            rolling[k] = coastdown_rolling_force(cd_a, cd_b, grade_cos[k], v)
         else:
-            rolling = (mg * grade_cos[k]) * ((cr0 + cr1 * v) if moving else 0.0)
-        resist[k] = aero + rolling if level else aero + rolling + mg * grade_sin[k]
-        w_wheel[k] = v / radius
+            rolling[k] = rolling_force(mg, grade_cos[k], cr0, cr1, v)
+        if not level:
+            grade[k] = grade_force(mg, grade_sin[k])
+        _, w_wheel[k], _ = wheel_state(0.0, v, radius)
         standstill = v <= 0.0
         p_acc[k] = acc_off if standstill and stop else acc_on
         # at rest (v̄ = 0, so a = 0) the gears differ in nothing the choice sees (open clutch, idle):
@@ -148,7 +137,6 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
         for g in range(g_n):
             ratio = ratios[g]
             eta = gb_eff[g] if gb_eff.shape[0] > 1 else gb_eta0
-            m_g = mass + rot_mass[g]
             for k in range(t_n):
                 if g > 0 and rest[k]:
                     cost[g, k] = cost[0, k]
@@ -156,86 +144,56 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
                     continue
                 v = speed[k]
                 standstill = v <= 0.0
-                force = resist[k] + m_g * accel[k]
-                t_wheel = force * radius
-                w_gb = w_wheel[k] * fd_ratio * ratio
+                force = tractive_force(aero[k], rolling[k], grade[k], inertia_force(mass, rot_mass[g], accel[k]))
+                t_wheel, _, _ = wheel_state(force, v, radius)
                 # brakes: the powertrain's share of a braking torque, down to the engine-braking limit at
-                # the wheel (qsim.core.chain: clutch closed, drag less the accessories; needed only here)
-                if t_wheel < 0.0:
-                    if v >= v_min:
-                        if w_gb >= w_close:
-                            t_drag = _interp(w_gb, dr_x, dr_y, dr_step) * scale - (p_acc[k] + 0.0 + 0.0) / w_gb
-                        else:
-                            t_drag = 0.0
-                        lim = min(t_drag, 0.0)
-                        refl = lim * ratio
-                        lim = refl / eta if lim < 0.0 else refl * eta
-                        if not fd_direct:
-                            refl = lim * fd_ratio
-                            lim = refl / fd_eta if lim < 0.0 else refl * fd_eta
-                        drive = max(share * t_wheel, lim)
-                    else:
-                        drive = 0.0
-                else:
-                    drive = t_wheel
+                # the wheel (clutch closed: the drag less the accessories' torque; needed only where recovering)
+                lim = 0.0
+                if recovers(t_wheel, v, v_min):
+                    w_gb = w_wheel[k] * fd_ratio * ratio
+                    closed = clutch_closes(w_gb, False, idle, w_launch)
+                    drag = _interp(w_gb, dr_x, dr_y, dr_step) * scale if closed else 0.0
+                    lim = reflected_limit(min(engine_braking(drag, p_acc[k], w_gb, closed), 0.0), ratio, eta)
+                    if not fd_direct:
+                        lim = reflected_limit(lim, fd_ratio, fd_eta)
+                drive = drive_torque(t_wheel, v, share, v_min, lim)
                 # final drive, gearbox
-                if fd_direct and fd_spin == 0.0:
+                if fd_direct and fd_spinless:
                     t_fd, w_fd = drive, w_wheel[k]
                 else:
-                    w_fd = w_wheel[k] * fd_ratio
-                    ideal = drive / fd_ratio
-                    t_fd = ideal / fd_eta if drive >= 0.0 else ideal * fd_eta
-                    if fd_spin != 0.0:
-                        t_fd = t_fd + (fd_spin / w_fd if w_fd > 0.0 else 0.0)
-                w_in = w_fd * ratio
-                ideal = t_fd / ratio
-                t_in = ideal / eta if t_fd >= 0.0 else ideal * eta
-                if gb_spin != 0.0:
-                    t_in = t_in + (gb_spin / w_in if w_in > 0.0 else 0.0)
-                # clutch (never in neutral here: a gear column fixes the gears before the run)
-                below = w_in < w_launch
-                pulling = t_in > 0.0
-                slipping = below and pulling and not (w_in <= 0.0)
-                opened = (w_in <= 0.0) or (below and not pulling)
-                w_e = w_launch if slipping else (idle if opened else w_in)
-                t_e = (0.0 if opened else t_in) + (p_acc[k] + 0.0 + 0.0) / w_e
-                # engine
+                    t_fd, w_fd, _ = constant_efficiency_stage(drive, w_wheel[k], fd_ratio, fd_eta, fd_spin,
+                                                              fd_spinless)
+                t_in, w_in, _ = constant_efficiency_stage(t_fd, w_fd, ratio, eta, gb_spin, gb_spinless)
+                # clutch (never in neutral here: a gear column fixes the gears before the run), engine
+                w_e, t_clutch, opened, slipping = clutch_state(t_in, w_in, False, idle, w_launch)
+                t_e = t_clutch + p_acc[k] / w_e
                 if stop and standstill:
                     t_e = 0.0
                     w_e = 0.0
                 # infeasible whatever the fuel: over speed, stalling, wheel spin
-                early = (w_e > w_max * (1 + 1e-9)) or (slipping and g > 0) or (has_adhesion and force > adhesion_n)
+                early = (engine_over_speed(w_e, w_max) or (slipping and g > 0)
+                         or (has_adhesion and over_adhesion(force, adhesion_n)))
                 if skip and early:
                     cost[g, k] = np.inf
                     bad[g, k] = True
                     continue
-                i, f = _locate(fx, fx_step, clipped, w_e)
-                t_q = t_e if unscaled else t_e / scale
-                j, h = _locate(fy, fy_step, clipped, t_q)
-                base = i * ny + j
-                a = flat[base] + dflat[base] * h
-                b = flat[base + ny] + dflat[base + ny] * h
-                rate = a + (b - a) * f
-                rate = max(rate if unscaled else scale * rate, 0.0)
+                i, f = locate_cell(fx, fx_step, clipped, w_e)
+                j, h = locate_cell(fy, fy_step, clipped, t_e if unscaled else t_e / scale)
+                rate = scaled_fuel_rate(scale, bilinear(flat, dflat, ny, i, f, j, h))
                 if has_idle_rate and opened:
                     rate = idle_rate
-                fc = min(max(f, 0.0), 1.0) if hold else f  # (Curve.at: the curves held beyond their ends)
-                if fuel_cut and t_e <= 0.0 and not opened:
-                    drag = (dr_y[i] + dr_dy[i] * fc if shared else _interp(w_e, dr_x, dr_y, dr_step)) * scale
-                    if t_e <= drag * (1.0 - 1e-9) + 1e-9:
-                        rate = 0.0
-                    else:
-                        z = col0[i]
-                        at_zero = z + (col0[i + 1] - z) * f
-                        firing = max(at_zero if unscaled else scale * at_zero, 0.0)
-                        rate = min(rate, firing * (t_e - drag) / -drag)
+                fc = held(f) if hold else f  # (Curve.at: the curves held beyond their ends)
+                if fuel_cut and t_e <= 0.0 and not opened:  # (overrun: the cut-off needs the drag only here)
+                    drag = (curve_at(dr_y, dr_dy, i, fc) if shared else _interp(w_e, dr_x, dr_y, dr_step)) * scale
+                    rate, band = fuel_cut_off(rate, t_e, drag, opened)
+                    if band:
+                        rate = shared_firing(rate, t_e, drag, scaled_fuel_rate(scale, along(col0, i, f)))
                 if stop and standstill:
                     rate = 0.0
-                t_max = (tq_y[i] + tq_dy[i] * fc if shared else _interp(w_e, tq_x, tq_y, tq_step)) * scale
-                infeasible = early or t_e > t_max * (1 + 1e-9)
-                c = rate + 1e-9 * w_e
+                t_max = (curve_at(tq_y, tq_dy, i, fc) if shared else _interp(w_e, tq_x, tq_y, tq_step)) * scale
+                c = fuel_cost(rate, w_e)
                 cost[g, k] = c
-                bad[g, k] = infeasible
+                bad[g, k] = early or engine_over_torque(t_e, t_max)
                 span = max(span, abs(c))
         if not skip:
             break
@@ -252,13 +210,14 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
         if every:
             break
     span = span + 1.0
-    for k in range(t_n):  # qsim.stages.gearbox.choose: the first gear of least (penalised) cost
-        best = 0
-        low = cost[0, k] + 10.0 * span if bad[0, k] else cost[0, k]
+    for k in range(t_n):  # qsim.stages.gearbox.choose: the first gear of least (penalised) cost, ties included
+        low = penalised(cost[0, k], bad[0, k], span)
         for g in range(1, g_n):
-            c = cost[g, k] + 10.0 * span if bad[g, k] else cost[g, k]
-            if c < low:
-                best, low = g, c
+            low = min(low, penalised(cost[g, k], bad[g, k], span))
+        top = tie(low)
+        best = 0
+        while penalised(cost[best, k], bad[best, k], span) > top:
+            best += 1
         out[k] = best
 
 
@@ -316,7 +275,7 @@ def _vehicle_arguments(veh):
     rot = np.broadcast_to(np.asarray(road.rotating_mass_kg, dtype=float), (n_g,)).copy()
     adhesion = wh.adhesion_coefficient is not None
     wheel_args = (float(wh.radius_m), adhesion,
-                  float(wh.adhesion_coefficient * wh.driven_mass_kg * GRAVITY_MPS2) if adhesion else 0.0)
+                  float(adhesion_limit(wh.adhesion_coefficient, wh.driven_mass_kg)) if adhesion else 0.0)
     fd_args = (float(veh.final_drive_ratio), float(fd.efficiency), float(fd.spin_loss_w),
                bool(_direct(fd, veh.final_drive_ratio)))
     gb_eff = np.atleast_1d(np.asarray(gb.efficiency, dtype=float))
@@ -324,8 +283,8 @@ def _vehicle_arguments(veh):
         return None
     gb_args = (float(gb_eff[0]), float(gb.spin_loss_w))
     el, mech, eta_alt = acc.electrical_power_w, acc.mechanical_power_w, acc.alternator_efficiency
-    acc_on = mech + el / eta_alt  # qsim.stages.accessories.engine_driven's shaft power, engine on and off
-    acc_off = 0.0 + 0.0 / eta_alt
+    acc_on = engine_load(el, mech, eta_alt)[2]  # the accessories' shaft power, engine on and off
+    acc_off = engine_load(0.0, 0.0, eta_alt)[2]
     w_launch = e.idle_speed_radps if e.launch_speed_radps is None else e.launch_speed_radps
     eng_args = (float(e.idle_speed_radps), float(w_launch), float(acc_on), float(acc_off), float(e.torque_scale),
                 e.idle_fuel_rate_gps is not None, float(e.idle_fuel_rate_gps or 0.0), bool(e.fuel_cut),

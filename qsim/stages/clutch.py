@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula, select
+
 F64 = NDArray[np.float64]
 
 
@@ -29,27 +31,45 @@ class ClutchFlow:
     unmet_torque_nm: F64  # positive gearbox demand that an open clutch cannot carry
 
 
+@formula
+def clutch_state(t_g, w_g, neutral, idle, w_launch):
+    """(engine speed, torque passed, open, slipping) of the clutch at the gearbox input's torque
+    ``t_g`` and speed ``w_g`` (the module text; ``w_launch``: the launch speed, or idle)."""
+    below = w_g < w_launch
+    drive = t_g > 0.0
+    slipping = below & drive & np.logical_not(neutral | (w_g <= 0.0))
+    open_ = neutral | (w_g <= 0.0) | (below & np.logical_not(drive))
+    w_e = select(slipping, w_launch, select(open_, idle, w_g))
+    return w_e, select(open_, 0.0, t_g), open_, slipping
+
+
+@formula
+def clutch_losses(t_g, w_g, torque, open_, slipping, w_launch):
+    """(slip loss ``T·(ω_launch − ω_g)`` while slipping, W; positive demand an open clutch cannot carry, N·m)."""
+    return (select(slipping, torque * (w_launch - w_g), 0.0), select(open_ & (t_g > 0.0), t_g, 0.0))
+
+
+@formula
+def clutch_closes(w_g, neutral, idle, w_launch):
+    """Whether the clutch is closed whatever the torque: in gear, at or above the idle and launch speeds."""
+    return (w_g >= max(idle, w_launch)) & np.logical_not(neutral)
+
+
 def clutch(gearbox_torque_nm: F64, gearbox_speed_radps: F64, neutral: NDArray[np.bool_],
            idle_speed_radps: float, launch_speed_radps: float | None = None) -> ClutchFlow:
     w_launch = idle_speed_radps if launch_speed_radps is None else launch_speed_radps
-    below = gearbox_speed_radps < w_launch
-    stopped = gearbox_speed_radps <= 0.0
-    drive = gearbox_torque_nm > 0.0
-    slipping = below & drive & ~neutral & ~stopped
-    open_ = neutral | stopped | (below & ~drive)
-    w_e = np.where(slipping, w_launch, np.where(open_, idle_speed_radps, gearbox_speed_radps))
-    torque = np.where(open_, 0.0, gearbox_torque_nm)
-    unmet = np.where(open_ & drive, gearbox_torque_nm, 0.0)
-    slip = np.where(slipping, torque * (w_launch - gearbox_speed_radps), 0.0)
+    w_e, torque, open_, slipping = clutch_state(gearbox_torque_nm, gearbox_speed_radps, neutral, idle_speed_radps,
+                                                w_launch)
+    slip, unmet = clutch_losses(gearbox_torque_nm, gearbox_speed_radps, torque, open_, slipping, w_launch)
     return ClutchFlow(engine_speed_radps=w_e, torque_nm=torque, slip_loss_w=slip, open=open_,
                       slipping=slipping, unmet_torque_nm=unmet)
 
 
 def closes(gearbox_speed_radps: F64, neutral: NDArray[np.bool_], idle_speed_radps: float,
            launch_speed_radps: float | None = None) -> NDArray[np.bool_]:
-    """Where :func:`clutch` is closed whatever the torque: in gear, at or above the idle and launch speeds."""
+    """Where :func:`clutch` is closed whatever the torque (:func:`clutch_closes`)."""
     w_launch = idle_speed_radps if launch_speed_radps is None else launch_speed_radps
-    return (gearbox_speed_radps >= max(idle_speed_radps, w_launch)) & ~neutral
+    return clutch_closes(gearbox_speed_radps, neutral, idle_speed_radps, w_launch)
 
 
 def open_driveline(open_: NDArray[np.bool_], gearbox_torque_nm: F64, gearbox_speed_radps: F64,

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.maps import Curve, Map2D
+from qsim.kernels.compile import formula, maximum, minimum, select
 
 F64 = NDArray[np.float64]
 
@@ -72,6 +73,49 @@ class EngineFlow:
     on: NDArray[np.bool_]
 
 
+#: relative tolerance of the envelope checks and of "at the drag torque"
+TOL = 1e-9
+
+
+@formula
+def scaled_fuel_rate(scale, value):
+    """The fuel rate of an engine scaled by ``s`` from the map's value at ``T/s``: ``s·ṁ``, floored at zero, g/s."""
+    return maximum(scale * value, 0.0)
+
+
+@formula
+def fuel_cut_off(rate, torque, drag, idling):
+    """(fuel rate with cut-off at the drag torque — none there, to round-off of the chain's sums —,
+    and whether the torque lies in the band between the drag and zero, where :func:`shared_firing` applies)."""
+    overrun = (torque <= 0.0) & np.logical_not(idling)
+    cut = overrun & (torque <= drag * (1.0 - TOL) + TOL)
+    return select(cut, 0.0, rate), overrun & np.logical_not(cut)
+
+
+@formula
+def shared_firing(rate, torque, drag, firing):
+    """The cheaper of light firing (``rate``) and an interval shared between cut-off and firing at zero
+    torque (``firing``: ṁ(ω, 0)), ``ṁ(ω, 0)·(T − T_drag)/(−T_drag)``: continuous in ``T``."""
+    return minimum(rate, firing * (torque - drag) / -drag)
+
+
+@formula
+def engine_over_torque(torque, t_max):
+    return torque > t_max * (1 + TOL)
+
+
+@formula
+def engine_over_speed(speed, w_max):
+    return speed > w_max * (1 + TOL)
+
+
+@formula
+def engine_braking(drag, shaft_load_w, speed, closed):
+    """Engine braking at the gearbox input (≤ 0 where the drag wins): the drag torque less the shaft
+    loads' torque where the clutch is closed, else 0 (``shaft_load_w`` at ``speed``, or at 1 where open)."""
+    return select(closed, drag - shaft_load_w / select(closed, speed, 1.0), 0.0)
+
+
 def drag_torque(p: EngineParams, speed_radps: F64, cells=None) -> F64:
     """Closed-throttle (motoring) drag torque, ≤ 0 (``cells``: the speeds located, :func:`engine`)."""
     curve = p.closed_throttle_torque
@@ -82,8 +126,8 @@ def braking_torque(p: EngineParams, speed_radps: F64, closed: NDArray[np.bool_],
     """Engine braking at the gearbox input (N·m, ≤ 0 where the drag wins): with the clutch closed the
     engine absorbs its closed-throttle drag less the torque of the shaft loads it still drives
     (``shaft_load_w(speed_radps)``, W); 0 where the clutch is open."""
-    safe_w = np.where(closed, speed_radps, 1.0)
-    return np.where(closed, drag_torque(p, speed_radps) - shaft_load_w(safe_w) / safe_w, 0.0)
+    return engine_braking(drag_torque(p, speed_radps), shaft_load_w(np.where(closed, speed_radps, 1.0)), speed_radps,
+                          closed)
 
 
 def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
@@ -93,10 +137,8 @@ def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | 
     ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
     s = p.torque_scale if scale is None else scale
     m = p.fuel_map
-    if np.ndim(s) == 0 and s == 1.0:  # (the unscaled engine: skip two passes that change nothing)
-        return np.maximum(m(speed_radps, torque_nm) if cells is None else m.at_x(cells, torque_nm), 0.0)
     t = torque_nm / s
-    return np.maximum(s * (m(speed_radps, t) if cells is None else m.at_x(cells, t)), 0.0)
+    return scaled_fuel_rate(s, m(speed_radps, t) if cells is None else m.at_x(cells, t))
 
 
 def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray[np.bool_], rate: F64,
@@ -105,17 +147,13 @@ def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray
     (the map continued below its lowest torque) and sharing the interval between cut-off and firing
     at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``, so the fuel rate is continuous in ``T``."""
     drag = drag_torque(p, speed, cells)
-    overrun = (torque <= 0.0) & ~idling
-    cut = overrun & (torque <= drag * (1.0 - 1e-9) + 1e-9)  # at the drag torque, to round-off of the chain's sums
-    band = overrun & ~cut
-    rate = np.where(cut, 0.0, rate)
+    rate, band = fuel_cut_off(rate, torque, drag, idling)
     if band.any():  # (a few passes over every point: cheaper than gathering the band's points)
-        m, s = p.fuel_map, p.torque_scale
+        m = p.fuel_map
         at_zero = m.at_x_along(m.locate_x(speed) if cells is None else cells, 0.0)  # ṁ(ω, 0): fuel_rate's terms
-        firing = np.maximum(at_zero if np.ndim(s) == 0 and s == 1.0 else s * at_zero, 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):  # (−T_drag > 0 in the band, maybe 0 elsewhere)
-            shared = firing * (torque - drag) / -drag
-        rate = np.where(band, np.minimum(rate, shared), rate)
+            shared = shared_firing(rate, torque, drag, scaled_fuel_rate(p.torque_scale, at_zero))
+        rate = np.where(band, shared, rate)
     return rate
 
 
@@ -141,5 +179,6 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
     t_max = (p.max_torque(speed) if cells is None else p.max_torque.at(cells)) * p.torque_scale
     return EngineFlow(torque_nm=torque, speed_radps=speed, fuel_rate_gps=rate, fuel_power_w=fuel_power,
                       loss_w=fuel_power - torque * speed, max_torque_nm=t_max,
-                      over_torque=torque > t_max * (1 + 1e-9), over_speed=speed > p.max_speed_radps * (1 + 1e-9),
+                      over_torque=engine_over_torque(torque, t_max),
+                      over_speed=engine_over_speed(speed, p.max_speed_radps),
                       on=~off)

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from qsim.core.cycle import Intervals
 from qsim.core.errors import CycleError, OptionError
+from qsim.kernels.compile import formula, select
 
 if TYPE_CHECKING:
     from qsim.stages.clutch import ClutchFlow
@@ -53,14 +54,41 @@ def prescribed(veh, iv: Intervals) -> NDArray[np.intp] | None:
     return None
 
 
+#: Costs within this share of ``1 + |least cost|`` of the least are a tie, which the first (lowest)
+#: gear wins: two solvers whose costs differ by round-off (~1e-16 relative) then choose alike, unless
+#: two gears' costs lie within round-off of this boundary.
+TIE = 1e-12
+
+
+@formula
+def fuel_cost(fuel_rate_gps, engine_speed_radps):
+    """The cost ``min_fuel`` compares: the fuel rate, and of two gears of equal fuel (an idling or
+    cut-off engine) the one of lower engine speed (1e-9 g/s per rad/s)."""
+    return fuel_rate_gps + 1e-9 * engine_speed_radps
+
+
+@formula
+def penalised(cost, infeasible, span):
+    """A gear's cost for the choice: infeasible gears behind every feasible one (``span``: 1 + the
+    largest |cost|)."""
+    return select(infeasible, cost + 10.0 * span, cost)
+
+
+@formula
+def tie(least):
+    """The largest cost that ties with the least one (:data:`TIE`)."""
+    return least + TIE * (1.0 + abs(least))
+
+
 def choose(cost: F64, infeasible: NDArray[np.bool_], shape: tuple[int, ...]) -> NDArray[np.intp]:
     """Index of the gear (candidate, axis 0 of ``shape``) kept per interval where it is not
     :func:`prescribed`: the feasible gear of lowest ``cost`` (where none is feasible, the lowest cost
-    of all)."""
+    of all); the first of gears whose costs tie (:data:`TIE`)."""
     c = np.broadcast_to(cost, shape)
     bad = np.broadcast_to(infeasible, shape)
     span = float(np.max(np.abs(c))) + 1.0
-    return np.argmin(np.where(bad, c + 10.0 * span, c), axis=0)
+    pen = penalised(c, bad, span)
+    return np.argmax(pen <= tie(pen.min(axis=0)), axis=0)
 
 
 def stall(cl: ClutchFlow, shape: tuple[int, ...]) -> NDArray[np.bool_]:

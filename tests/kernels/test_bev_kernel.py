@@ -47,6 +47,7 @@ BATTERY_LINES = ("battery_internal", "battery_coulombic", "battery_stored", "uns
                  "stored_magnitude")
 SOC_TOL = 1e-10  # (the tolerance totals_pass hands qsim.kernels.rint.soc_path)
 REL = 1e-12  # of the throughput
+pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaIRAssumptionWarning")
 
 
 def assert_lines_close(got, ref, dt, throughput, chemical, name):

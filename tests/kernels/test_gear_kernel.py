@@ -2,11 +2,21 @@
 array pass over every gear (``QSIM_KERNELS=numpy``), which is the reference.
 
 The compiled pass only chooses the gears; the chain then evaluates them with its array stages. It
-repeats the stages' operations in their order, so the costs it compares are the array pass's numbers
-and the gears, hence the whole run, must be the same to the bit — on every bundled cycle, with every
-bundled engine map (uniform and non-uniform axes, envelopes on the fuel map's speed axis or not), with
-each engine, driveline and road-load option, where no gear is feasible (the second, complete pass),
-and for random vehicles. A stage whose equations change without this pass following fails here.
+calls the stages' formulas (:mod:`qsim.kernels.compile`) with scalars, so its costs are the array
+pass's to round-off. The tolerances:
+
+* each cost within ``TIE·(1 + |cost|)`` of the array pass's (:data:`qsim.stages.gearbox.TIE`, 1e-12:
+  round-off is ~1e-16 of it), the feasibility flags the same;
+* the gear the same in every interval but where the array pass's costs of the two gears chosen tie
+  (within ``TIE``, where round-off may tip the choice either way): there the fuel rates may differ
+  only as much as tying costs allow (``TIE·(1 + |cost|)`` plus 1e-9 g/s per rad/s of engine speed,
+  the cost's speed term);
+* in the other intervals every audit line's energy (power × Δt) within 1e-12 of the run's throughput,
+  and the summary's energies within 1e-12 of it (its other figures to 1e-12 relative).
+
+Checked on every bundled cycle, with every bundled engine map (uniform and non-uniform axes,
+envelopes on the fuel map's speed axis or not), with each engine, driveline and road-load option,
+where no gear is feasible (the second, complete pass), and for random vehicles.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import qsim
 from builders import assert_same_run, cycle
 from qsim.core.cycle import discretise
 from qsim.io.resources import bundled_names
+from qsim.stages.gearbox import TIE
 
 pytest.importorskip("numba")
 
@@ -32,9 +43,48 @@ from qsim.kernels import gear as gear_kernel
 CYCLES = bundled_names("cycles")
 
 
+REL = 1e-12  # of the throughput
+pytestmark = pytest.mark.filterwarnings("ignore::numba.core.errors.NumbaIRAssumptionWarning")
+
+
+def assert_close_run(ref, got, cost):
+    """``got`` is ``ref`` within the module's tolerances (``cost``: the array pass's costs, (G, T))."""
+    g_ref, g_got = np.asarray(ref.flows.gear), np.asarray(got.flows.gear)
+    differ = g_ref != g_got
+    k = np.flatnonzero(differ)
+    if k.size:
+        a, b = cost[g_ref[k] - 1, k], cost[g_got[k] - 1, k]
+        assert np.all(np.abs(a - b) <= TIE * (1.0 + np.abs(a))), "a gear differs where the costs do not tie"
+        ea, eb = ref.flows.engine, got.flows.engine
+        dw = np.abs(np.asarray(ea.speed_radps)[k] - np.asarray(eb.speed_radps)[k])
+        drate = np.abs(np.asarray(ea.fuel_rate_gps)[k] - np.asarray(eb.fuel_rate_gps)[k])
+        assert np.all(drate <= TIE * (1.0 + np.abs(a)) + 1e-9 * dw)
+    floor = REL * ref.audit.throughput_j
+    dt = np.asarray(ref.flows.intervals.dt_s, dtype=float)
+    assert ref.flows.power_w.keys() == got.flows.power_w.keys()
+    for line, p in ref.flows.power_w.items():
+        err = np.abs(np.broadcast_to(p, dt.shape) - np.broadcast_to(got.flows.power_w[line], dt.shape)) * dt
+        assert np.all(err[~differ] <= floor), line
+    sa, sb = ref.summary(), got.summary()
+    _close_summary(sa, sb, floor)
+
+
+def _close_summary(a, b, floor, key=""):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), key
+        for k in a:
+            _close_summary(a[k], b[k], floor, key if key.endswith("_j") else k)  # (a dict of energies: theirs)
+    elif isinstance(a, float) and isinstance(b, float):
+        tol = floor if key.endswith("_j") else REL * abs(a) + 1e-300
+        assert abs(a - b) <= tol or a == b or (np.isnan(a) and np.isnan(b)), (key, a, b)
+    else:
+        assert a == b, key
+
+
 def _both(veh, cyc, monkeypatch):
-    """(array run, compiled run); the compiled one must not fall back to the candidate pass, and its
-    costs must be the array pass's (the arguments of its ``choose``), bit for bit."""
+    """(array run, compiled run, the array pass's costs); the compiled run must not fall back to the
+    candidate pass, and its costs must be the array pass's (the arguments of its ``choose``) within
+    the tolerance."""
     monkeypatch.setenv("QSIM_KERNELS", "numpy")
     seen = {}
     choose = chain.gearbox_stage.choose
@@ -53,7 +103,8 @@ def _both(veh, cyc, monkeypatch):
     computed = np.isfinite(cost)  # (+inf: a gear infeasible anyway, its fuel skipped)
     assert np.all(bad[~computed])
     assert computed.any(axis=0).all()  # (a cost in every interval: where none was, the complete pass ran)
-    np.testing.assert_array_equal(cost[computed], seen["cost"][computed])
+    ref_cost = seen["cost"][computed]
+    assert np.all(np.abs(cost[computed] - ref_cost) <= TIE * (1.0 + np.abs(ref_cost)))
     monkeypatch.setenv("QSIM_KERNELS", "numba")
     assert gear_kernel.arguments(veh, discretise(cyc)) is not None  # (the pass applies to this car)
 
@@ -63,15 +114,15 @@ def _both(veh, cyc, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(chain, "take", no_candidates)
         got = qsim.simulate(veh, cyc)
-    return ref, got
+    return ref, got, np.array(seen["cost"])
 
 
 @pytest.mark.parametrize("cycle_name", CYCLES)
 def test_compiled_choice_is_the_array_choice_on_every_bundled_cycle(cycle_name, monkeypatch):
     veh = qsim.load_vehicle("midsize_conventional")
-    ref, got = _both(veh, qsim.load_cycle(cycle_name), monkeypatch)
+    ref, got, cost = _both(veh, qsim.load_cycle(cycle_name), monkeypatch)
     assert np.unique(np.asarray(ref.flows.gear)).size > 1 or cycle_name == "tsdc_trip_42648"
-    assert_same_run(ref, got)
+    assert_close_run(ref, got, cost)
 
 
 def _engine_pairs():
@@ -87,8 +138,8 @@ def test_compiled_choice_with_every_bundled_engine_map(fuel_map, envelope, monke
     veh = qsim.load_vehicle("midsize_conventional", {"engine.fuel_map": fuel_map, "engine.envelope": envelope,
                                                      "engine.idle_speed_radps": 80.0})
     for name in ("udds", "us06"):
-        ref, got = _both(veh, qsim.load_cycle(name), monkeypatch)
-        assert_same_run(ref, got)
+        ref, got, cost = _both(veh, qsim.load_cycle(name), monkeypatch)
+        assert_close_run(ref, got, cost)
 
 
 OPTIONS = {
@@ -115,8 +166,8 @@ OPTIONS = {
 def test_compiled_choice_with_each_option(option, monkeypatch):
     veh = qsim.load_vehicle("midsize_conventional", OPTIONS[option])
     for name in ("udds", "us06", "nycc"):
-        ref, got = _both(veh, qsim.load_cycle(name), monkeypatch)
-        assert_same_run(ref, got)
+        ref, got, cost = _both(veh, qsim.load_cycle(name), monkeypatch)
+        assert_close_run(ref, got, cost)
     if option == "engine too small for the cycle":
         assert ref.summary()["trace_miss_s"] > 0  # (the case the complete pass is for)
 
@@ -126,8 +177,8 @@ def test_compiled_choice_on_grade_and_wind(monkeypatch):
     t = base.time_s
     hilly = replace(base, grade=0.06 * np.sin(t / 40.0), wind_mps=4.0 * np.cos(t / 25.0))
     veh = qsim.load_vehicle("midsize_conventional")
-    ref, got = _both(veh, hilly, monkeypatch)
-    assert_same_run(ref, got)
+    ref, got, cost = _both(veh, hilly, monkeypatch)
+    assert_close_run(ref, got, cost)
 
 
 def test_compiled_choice_with_a_clipping_fuel_map(monkeypatch):
@@ -135,8 +186,8 @@ def test_compiled_choice_with_a_clipping_fuel_map(monkeypatch):
     veh = qsim.load_vehicle("midsize_conventional")
     e = veh.engine
     clipping = replace(veh, engine=replace(e, fuel_map=e.fuel_map.with_policy("clip")))
-    ref, got = _both(clipping, qsim.load_cycle("us06"), monkeypatch)
-    assert_same_run(ref, got)
+    ref, got, cost = _both(clipping, qsim.load_cycle("us06"), monkeypatch)
+    assert_close_run(ref, got, cost)
 
 
 def test_compiled_choice_falls_back_where_it_does_not_apply(monkeypatch):
@@ -160,5 +211,5 @@ def test_compiled_choice_for_random_vehicles(mass, cd, scale, top, start, length
         "gearbox.ratios": [3.45, 1.94, 1.29, 0.97, top]})
     udds = qsim.load_cycle("udds")
     piece = cycle(udds.time_s[start:start + length], udds.speed_mps[start:start + length], name="piece")
-    ref, got = _both(veh, piece, monkeypatch)
-    assert_same_run(ref, got)
+    ref, got, cost = _both(veh, piece, monkeypatch)
+    assert_close_run(ref, got, cost)
