@@ -145,8 +145,10 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
                     lim = reflected_limit(lim, p[FD_RATIO], p[FD_ETA])
             drive = drive_torque(t_wheel, v, p[SHARE], p[V_MIN], lim)
             _, friction = friction_brakes(t_wheel, drive, w_wheel)
-            t_fd, w_fd, fd_loss = _gear_stage(drive, w_wheel, p[FD_RATIO], p[FD_ETA], p[FD_SPIN], fd_direct, fd_spinless)
-            t_gb, w_gb, gb_loss = _gear_stage(t_fd, w_fd, p[GB_RATIO], p[GB_ETA], p[GB_SPIN], gb_direct, gb_spinless)
+            t_fd, w_fd, fd_loss = _gear_stage(drive, w_wheel, p[FD_RATIO], p[FD_ETA], p[FD_SPIN], fd_direct,
+                                              fd_spinless)
+            t_gb, w_gb, gb_loss = _gear_stage(t_fd, w_fd, p[GB_RATIO], p[GB_ETA], p[GB_SPIN], gb_direct,
+                                              gb_spinless)
             shaft_t[k] = t_gb
             shaft_w[k] = w_gb
             drv = t_wheel > 0.0
@@ -183,7 +185,7 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             cj, cg = locate_cell(my, my_step, clipped, t_gb / s)
             loss = map_loss(s, bilinear(flat, dflat, ny, ci, cf, cj, cg), t_gb, w_gb)
             mech, elec = electric_power(t_gb, w_gb, loss)
-            bus[0, k] = elec + p[ACC_W] + 0.0  # (+ the auxiliaries' bus power: none in this pass)
+            bus[0, k] = elec + p[ACC_W]  # (the auxiliaries' bus power: none in this pass)
             if driving[k]:  # the envelope and the limits: only a shortfall in traction misses the trace
                 fc = held(cf) if hold else cf
                 t_max, t_min = power_limited(curve_at(hi_y, hi_dy, ci, fc) * s, curve_at(lo_y, lo_dy, ci, fc) * s,
@@ -228,8 +230,8 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
                 # (the pack's flags as qsim.battery.rint.rint sets them)
                 b_power, b_current, b_voltage, b_soc = battery_misses(
                     bad or power > p[P_DIS] or power < -p[P_CHG], unserved, abs(cur) > p[I_MAX],
-                    (v_term < p[V_LOW]) or (v_term > p[V_HIGH]), (soc < p[SOC_MIN] - 1e-12) or (soc > p[SOC_MAX] + 1e-12),
-                    terminal)
+                    (v_term < p[V_LOW]) or (v_term > p[V_HIGH]),
+                    (soc < p[SOC_MIN] - 1e-12) or (soc > p[SOC_MAX] + 1e-12), terminal)
                 missed = miss_drive[k] or b_power or b_current or b_voltage or b_soc
             e_internal += internal * d
             e_coulombic += coulombic * d

@@ -77,8 +77,8 @@ def driveline(veh: Vehicle, iv: Intervals, lv_shaft_w: Callable[[F64], F64] | No
         shape = full_shape(veh, ef.fuel_rate_gps, rl.total_force_n)
         stall = gearbox_stage.stall(cl, shape)  # below idle in a gear other than first
         infeasible = ef.over_torque | ef.over_speed | stall | wh.over_adhesion
-        idx = gearbox_stage.choose(cost=gearbox_stage.fuel_cost(ef.fuel_rate_gps, ef.speed_radps), infeasible=infeasible,
-                                   shape=shape)
+        idx = gearbox_stage.choose(cost=gearbox_stage.fuel_cost(ef.fuel_rate_gps, ef.speed_radps),
+                                   infeasible=infeasible, shape=shape)
         rl, wh, br, fd, gb, cl, ef, acc, aux = take((rl, wh, br, fd, gb, cl, ef, acc, aux), idx, shape)
     else:
         full = np.broadcast_shapes(np.shape(ef.fuel_rate_gps), np.shape(rl.total_force_n))
