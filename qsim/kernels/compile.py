@@ -10,9 +10,15 @@ implementation is the function itself), so a kernel — and a formula calling an
 same source. Edit a formula and both paths follow.
 
 numba's on-disk cache keys a kernel on its own file only, not on the functions it compiles in.
-:func:`salt` hashes the source files of every registered formula (and the other files a kernel
+:func:`salt` hashes the source files of the formulas a kernel reaches (and the other modules it
 names), and :func:`kernel` puts that hash in the kernel's name, so the cache never serves a kernel
-compiled from older formulas: an edit compiles once into a new cache entry.
+compiled from older formulas: an edit compiles once into a new cache entry (the old one is left, unused).
+
+Besides :func:`select`, formulas use :func:`maximum`, :func:`minimum` (``np.maximum``/``np.minimum``;
+compiled, a scalar comparison, cheaper than numba's scalar ufunc) and :func:`to_index`; ``~`` on a
+mask is written ``np.logical_not`` (on a compiled ``bool``, ``~`` is Python's integer complement).
+Formulas are inlined into the kernel by numba (``inline="always"``): that keeps the kernels as fast as
+hand-written loops.
 
 This module imports numba only inside :func:`compiled` and :func:`kernel`: the array path never does.
 """
@@ -103,10 +109,22 @@ def compiled():
     return numba
 
 
-def salt(*extra_modules: str) -> str:
-    """A short hash of the source files of every registered formula and of ``extra_modules``
-    (dotted names of other modules compiled into a kernel, e.g. ``qsim.kernels.rint``)."""
-    files = {Path(sys.modules[fn.__module__].__file__) for fn in FORMULAS}
+def _reached(fn, seen: set) -> set:
+    """The formulas ``fn`` calls by a global name, and those they call, into ``seen``."""
+    known = set(FORMULAS)
+    for name in fn.__code__.co_names:
+        obj = fn.__globals__.get(name)
+        if obj in known and obj not in seen:
+            seen.add(obj)
+            _reached(obj, seen)
+    return seen
+
+
+def salt(fn, *extra_modules: str) -> str:
+    """A short hash of the source files of every formula the kernel ``fn`` reaches (whole files: the
+    module constants a formula reads are compiled in too) and of ``extra_modules`` (dotted names of
+    other modules compiled into it, e.g. ``qsim.kernels.rint``)."""
+    files = {Path(sys.modules[f.__module__].__file__) for f in _reached(fn, set())}
     files |= {Path(sys.modules[name].__file__) for name in extra_modules}
     files.add(Path(__file__))
     h = hashlib.sha1()
@@ -120,10 +138,9 @@ def kernel(*extra_modules: str, **options):
     """Decorator: ``numba.njit(cache=True, **options)`` of the kernel, named with :func:`salt` (the
     cache entry is the name's: a changed formula gets a new one)."""
     numba = compiled()
-    tag = salt(*extra_modules)
 
     def wrap(fn):
-        fn.__qualname__ = f"{fn.__qualname__}_{tag}"
+        fn.__qualname__ = f"{fn.__qualname__}_{salt(fn, *extra_modules)}"
         return numba.njit(cache=True, **options)(fn)
 
     return wrap

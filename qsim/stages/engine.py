@@ -137,7 +137,7 @@ def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | 
     ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
     s = p.torque_scale if scale is None else scale
     m = p.fuel_map
-    t = torque_nm / s
+    t = torque_nm if np.ndim(s) == 0 and s == 1.0 else torque_nm / s  # (T/1 is T: skip the pass)
     return scaled_fuel_rate(s, m(speed_radps, t) if cells is None else m.at_x(cells, t))
 
 
