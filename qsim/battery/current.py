@@ -11,7 +11,7 @@ exact to round-off for every ``P`` up to the pack's maximum ``E²/4R``.
 
 :func:`rint_current_a` is written with element-wise operations only (``np.maximum``, ``np.sqrt``,
 arithmetic), so it takes scalars and arrays alike and numba compiles this same function for the
-step-by-step solver (:mod:`qsim.kernels.rint`). What a caller does beyond ``E²/4R`` differs (the
+step-by-step solver (:mod:`qsim.kernels.rint`; :mod:`qsim.kernels.compile`). What a caller does beyond ``E²/4R`` differs (the
 current of maximum power, a penalty, a flag) and stays with the caller, decided on the returned
 discriminant.
 """
@@ -21,9 +21,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.kernels.compile import formula
+
 F64 = NDArray[np.float64]
 
 
+@formula
 def rint_current_a(e_v: F64, r_ohm: F64 | float, power_w: F64) -> tuple[F64, F64]:
     """``(current, discriminant)`` for the terminal power ``power_w`` from ``e_v`` behind ``r_ohm``
     (scalars or arrays, broadcast): ``2P / (E + √max(E² − 4RP, 0))`` and ``E² − 4RP``. (Annotated

@@ -110,25 +110,36 @@ def compiled():
 
 
 def _reached(fn, seen: set) -> set:
-    """The formulas ``fn`` calls by a global name, and those they call, into ``seen``."""
+    """The formulas ``fn`` calls by a global name, and the compiled kernels it calls (their Python
+    source, ``py_func``: numba links their code into ``fn``'s), and those they call, into ``seen``."""
     known = set(FORMULAS)
     for name in fn.__code__.co_names:
         obj = fn.__globals__.get(name)
-        if obj in known and obj not in seen:
-            seen.add(obj)
-            _reached(obj, seen)
+        try:
+            target = obj if obj in known else getattr(obj, "py_func", None)
+        except TypeError:  # (an unhashable global, e.g. an array: neither)
+            target = None
+        if target is not None and target not in seen:
+            seen.add(target)
+            _reached(target, seen)
     return seen
+
+
+def sources(fn, *extra_modules: str) -> set[Path]:
+    """The source files compiled into the kernel ``fn``: those of the formulas and kernels it reaches,
+    of ``extra_modules`` and of this module."""
+    files = {Path(sys.modules[f.__module__].__file__) for f in _reached(fn, set())}
+    files |= {Path(sys.modules[name].__file__) for name in extra_modules}
+    files.add(Path(__file__))
+    return files
 
 
 def salt(fn, *extra_modules: str) -> str:
     """A short hash of the source files of every formula the kernel ``fn`` reaches (whole files: the
     module constants a formula reads are compiled in too) and of ``extra_modules`` (dotted names of
     other modules compiled into it, e.g. ``qsim.kernels.rint``)."""
-    files = {Path(sys.modules[f.__module__].__file__) for f in _reached(fn, set())}
-    files |= {Path(sys.modules[name].__file__) for name in extra_modules}
-    files.add(Path(__file__))
     h = hashlib.sha1()
-    for f in sorted(files):
+    for f in sorted(sources(fn, *extra_modules)):
         h.update(f.name.encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:12]

@@ -37,15 +37,8 @@ import numba
 import numpy as np
 
 from qsim.battery.current import rint_current_a
+from qsim.kernels.compile import kernel
 from qsim.strategies.names import POWER_FOLLOWER, THERMOSTAT
-
-# The Rint current of the array solvers, compiled from the same Python function (so the same IEEE
-# operations in the same order). numpy's error model: a row's first guess, from no pack yet (OCV and
-# R 0), divides by zero and is discarded, instead of raising. numba's cache of ``soc_path`` holds
-# its own copy of the function and is keyed on this file only: after an edit of
-# qsim/battery/current.py clear the kernels' cache (``__pycache__/rint.*.nb*``);
-# tests/kernels/test_rint_current_kernel.py fails on a stale one.
-_rint_current_a = numba.njit(cache=True, nogil=True, error_model="numpy")(rint_current_a)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -63,7 +56,9 @@ def _interp(x, xp, fp, slope, j):
     return fp[j] + slope[j] * (x - xp[j]), j
 
 
-@numba.njit(cache=True, nogil=True)
+# numpy's error model: a row's first guess, from no pack yet (OCV and R 0), divides by zero and is
+# discarded, instead of raising; the cache entry is keyed on the Rint current's source (kernel())
+@kernel(nogil=True, error_model="numpy")
 def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, infeasible_out,
              ctl, par, gen_out, on_out, events_out):
     """Solve the rows of ``power`` (M, T) in place into ``out`` (4, M, T: OCV, R, current, SOC at
@@ -139,7 +134,7 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
             shift = 2.0 if charging else 0.0
             # first guess: the previous interval's OCV and resistance at this power (the SOC moves
             # little in one interval), else the current its terminal voltage would give
-            cur, disc0 = _rint_current_a(o_prev, r_prev, p)
+            cur, disc0 = rint_current_a(o_prev, r_prev, p)
             if not disc0 > 0.0:
                 cur = p / v_prev if v_prev > 0.0 else 0.0
             d_old = -1.0  # no change measured yet
@@ -152,7 +147,7 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
                 o *= kv
                 r, ar = _interp(sm + shift, xr, r_t, r_s, ar)
                 r *= kr
-                new, disc = _rint_current_a(o, r, p)
+                new, disc = rint_current_a(o, r, p)
                 d = abs(new - cur)
                 cur = new
                 if d * d <= tol * (1.0 + abs(new)) * d_old or d == 0.0:

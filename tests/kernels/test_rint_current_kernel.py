@@ -1,9 +1,10 @@
 """The compiled Rint solver (:mod:`qsim.kernels.rint`) computes its current with the package's one
-Rint current function, compiled from the same Python source: the same numbers, to the bit.
+Rint current function, compiled from the same Python source (:mod:`qsim.kernels.compile`): the same
+numbers, to the bit (one function of a few operations, compiled as it is: nothing to reorder).
 
-The second test also catches a stale numba cache: the kernel's cache is keyed on its own file only,
-so an edit of :mod:`qsim.battery.current` that leaves a cached kernel with the old formula fails here
-(clear ``qsim/kernels/__pycache__/rint.*.nb*`` then).
+The kernel's cache entry is keyed on the source of the formulas it compiles in
+(:func:`qsim.kernels.compile.salt`): an edit of :mod:`qsim.battery.current` gets a new entry, never a
+stale kernel (tests/kernels/test_compile.py edits a formula in a copy of the package and checks it).
 """
 
 from __future__ import annotations
@@ -15,6 +16,14 @@ from qsim.battery.current import rint_current_a
 
 numba = pytest.importorskip("numba")
 krint = pytest.importorskip("qsim.kernels.rint")
+from qsim.kernels.compile import compiled, salt, sources  # noqa: E402
+
+compiled()  # (rint_current_a is then callable from compiled code)
+
+
+@numba.njit(error_model="numpy")
+def _compiled_current(e, r, p):
+    return rint_current_a(e, r, p)
 
 
 def test_the_compiled_function_is_the_array_function_to_the_bit():
@@ -26,7 +35,7 @@ def test_the_compiled_function_is_the_array_function_to_the_bit():
     p[1::41] = 1e-3
     cur, disc = rint_current_a(e, r, p)
     for i in range(e.size):
-        c, d = krint._rint_current_a(e[i], r[i], p[i])
+        c, d = _compiled_current(e[i], r[i], p[i])
         assert (c, d) == (cur[i], disc[i]), i
 
 
@@ -42,3 +51,18 @@ def test_the_solved_currents_are_the_function_at_the_solved_ocv_and_resistance()
     ok = ~infeasible
     assert np.array_equal(cur[ok], rint_current_a(ocv, r, power)[0][ok])
     assert np.array_equal(cur[infeasible], (ocv / (2.0 * r))[infeasible])
+
+
+
+def test_the_kernels_cache_keys_cover_the_rint_current():
+    """The Rint solver's cache entry and the BEV totals pass's (which links the solver in) are keyed
+    on battery/current.py too: an edited current never meets a kernel compiled from the old one."""
+    from pathlib import Path
+
+    import qsim.battery.current as current
+    from qsim.kernels import bev
+
+    here = Path(current.__file__)
+    assert here in sources(krint.soc_path.py_func)
+    assert here in sources(bev.totals_pass.py_func, "qsim.kernels.rint")
+    assert krint.soc_path.py_func.__qualname__.endswith(salt(krint.soc_path.py_func))
