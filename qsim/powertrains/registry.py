@@ -50,6 +50,9 @@ class Powertrain:
     stacks: Callable[[Vehicle], bool]  # design variants of this vehicle go on a leading axis in one pass
     compiled_totals: bool  # sweeps may take the compiled totals pass (qsim.kernels.bev)
     summary: Callable[[Flows], dict[str, Any]] | None = None  # summary fields beyond the common ones
+    # per-variant summary columns beyond the common ones: (vehicle, flows, n) -> {name: (n,)}, names
+    # from qsim.core.summary.EXTRA (NaN for the powertrains without)
+    columns: Callable[[Vehicle, Flows, int], dict[str, Any]] | None = None
     with_strategy: Callable[[Vehicle, str], Vehicle] | None = None  # the vehicle under another strategy
     vs_optimum: Callable[[Vehicle, Intervals, Flows], Flows] | None = None  # the gap to the DP optimum
     unstackable: tuple[str, ...] = ()  # parameter paths that are structure for this powertrain's sweeps

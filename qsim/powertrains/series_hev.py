@@ -34,10 +34,11 @@ from numpy.typing import NDArray
 
 from qsim.stages import auxiliaries as aux_stage
 from qsim.core.audit import integrate
+from qsim.core.summary import EXTRA, col
 from qsim.core.flows import Flows, HybridFlows
 from qsim.powertrains.common import ElectricSide, battery_flow, electric_drive
 from qsim.powertrains.registry import Powertrain
-from qsim.strategies.cs_correction import J1711_WAIVER, cs_factor, corrected_fuel_j
+from qsim.strategies.cs_correction import J1711_WAIVER, corrected_fuel, cs_factors
 from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.feasibility import limits_bev
@@ -143,19 +144,38 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
                  motor=mf, battery=bat, engine=gs.engine, generator=gs.generator, auxiliaries=aux, hybrid=hybrid)
 
 
+def cs_corrected(veh: Vehicle, iv: Intervals, fuel_power_w: F64, stored_power_w: F64, n: int) -> dict[str, F64]:
+    """The charge-sustaining-corrected fuel of ``n`` variants (``n = 1``: one run; module
+    docstring): the totals ``fuel_j`` and ``battery_released_j``, ``cs_factor`` and
+    :func:`qsim.strategies.cs_correction.corrected_fuel`'s columns, each of shape ``(n,)``."""
+    dt = iv.dt_s
+    ctl = required(veh, veh.control, "control")
+    b = required(veh, veh.battery, "battery")
+    e = required(veh, veh.engine, "engine")
+    target = ctl.soc_target if ctl.soc_target is not None else veh.soc_init
+    fuel_j = col(integrate(fuel_power_w, dt), n)
+    released_j = col(integrate(stored_power_w, dt), n)
+    km = col(integrate(iv.speed_mps, dt), n) / 1000.0
+    k = cs_factors(b, required(veh, veh.genset, "genset").line, target, b.max_charge_power_w, n)
+    fuel = corrected_fuel(fuel_j, released_j, k, col(e.lhv_jpkg, n), col(e.density_kgpl, n), km)
+    return {"fuel_j": fuel_j, "battery_released_j": released_j, "cs_factor": k, **fuel}
+
+
+def _columns(veh: Vehicle, flows: Flows, n: int) -> dict[str, F64]:
+    """The hybrid's per-variant summary columns (:data:`qsim.core.summary.EXTRA`)."""
+    bat = required(veh, flows.battery, "battery")
+    cs = cs_corrected(veh, flows.intervals, np.asarray(flows.power_w["fuel"]), bat.stored_power_w, n)
+    return {c: cs[c] for c in EXTRA}
+
+
 def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec: Decision, gs: GensetFlow,
                    bat: BatteryFlow) -> dict[str, Any]:
     """The hybrid fields of the run's summary (strategy, engine use, CS-corrected fuel)."""
     dt = iv.dt_s
     e = required(veh, veh.engine, "engine")
     line = prob.genset.line
-    km = float(integrate(iv.speed_mps, dt)) / 1000.0
-    fuel_j = float(integrate(gs.fuel_power_w, dt))
-    released_j = float(integrate(bat.stored_power_w, dt))
-    k = cs_factor(prob.battery, line, prob.soc_target, prob.charge_max_w)
-    fuel_cs_j = corrected_fuel_j(fuel_j, released_j, k)
-    fuel_cs_g = fuel_cs_j / e.lhv_jpkg * 1e3
-    fuel_cs_l = fuel_cs_g * 1e-3 / e.density_kgpl
+    cs = {c: float(v[0]) for c, v in cs_corrected(veh, iv, gs.fuel_power_w, bat.stored_power_w, 1).items()}
+    fuel_j, released_j = cs["fuel_j"], cs["battery_released_j"]
     soc_start, soc_end = float(bat.soc_start), float(bat.soc[-1])
     gen_j = float(integrate(gs.electric_power_w, dt))
     info = dec.info
@@ -173,12 +193,12 @@ def hybrid_summary(veh: Vehicle, iv: Intervals, prob: Problem, name: str, dec: D
         "battery_released_j": released_j,
         "net_energy_change_fraction": released_j / fuel_j if fuel_j > 0 else None,
         "cs_correction": "SAE J1711-style linear: fuel + cs_factor * battery_released_j",
-        "cs_factor": k,
+        "cs_factor": cs["cs_factor"],
         "cs_correction_waived_j1711": abs(released_j) <= J1711_WAIVER * fuel_j,
-        "fuel_cs_corrected_j": fuel_cs_j,
-        "fuel_cs_corrected_g": fuel_cs_g,
-        "fuel_cs_corrected_l": fuel_cs_l,
-        "fuel_cs_corrected_l_per_100km": fuel_cs_l / km * 100.0 if km > 0 else 0.0,
+        "fuel_cs_corrected_j": cs["fuel_cs_corrected_j"],
+        "fuel_cs_corrected_g": cs["fuel_cs_corrected_g"],
+        "fuel_cs_corrected_l": cs["fuel_cs_corrected_l"],
+        "fuel_cs_corrected_l_per_100km": cs["fuel_cs_corrected_l_per_100km"],
         "soc_iterated": bool(info.get("soc_iterated", False)),
         "equivalence_factor": info.get("equivalence_factor") if name == "ecms" else None,
     }
@@ -217,7 +237,7 @@ def _summary(flows: Flows) -> dict[str, Any]:
 
 
 POWERTRAIN = Powertrain(
-    name="series_hev", evaluate=evaluate, summary=_summary,
+    name="series_hev", evaluate=evaluate, summary=_summary, columns=_columns,
     description="series hybrid: electric traction, an engine-generator set and a battery",
     requires=("motor", "battery", "engine", "generator"), allows=("gearbox", "genset", "control"),
     electric_traction=True, fuelled=True, battery_only=False, engine_drives_wheels=False,

@@ -54,5 +54,13 @@ def cs_factors(battery: RintParams, line: OperatingLine, soc_target, charge_max_
     return (1.0 / (line.best_efficiency * eff)).reshape(n)
 
 
-def corrected_fuel_j(fuel_j: float, released_j: float, factor: float) -> float:
-    return fuel_j + factor * released_j
+def corrected_fuel(fuel_j: np.ndarray, released_j: np.ndarray, factor: np.ndarray, lhv_jpkg: np.ndarray,
+                   density_kgpl: np.ndarray, km: np.ndarray) -> dict[str, np.ndarray]:
+    """``fuel_cs = fuel + k·E_released`` per variant (arrays of one shape) in J, g, l and l/100 km
+    (0 where the distance ``km`` is 0)."""
+    fuel_cs_j = fuel_j + factor * released_j
+    fuel_cs_g = fuel_cs_j / lhv_jpkg * 1e3
+    fuel_cs_l = fuel_cs_g * 1e-3 / density_kgpl
+    moving = km > 0
+    return {"fuel_cs_corrected_j": fuel_cs_j, "fuel_cs_corrected_g": fuel_cs_g, "fuel_cs_corrected_l": fuel_cs_l,
+            "fuel_cs_corrected_l_per_100km": np.where(moving, fuel_cs_l / np.where(moving, km, 1.0) * 100.0, 0.0)}

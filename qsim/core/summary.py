@@ -1,0 +1,186 @@
+"""The totals of a run, per design variant: one builder for a single run's summary and a sweep's rows.
+
+:func:`columns` computes every total along the last (time) axis as an ``(n,)`` column, one entry per
+variant row of an array pass (``n = 1`` for a single run); :func:`assemble` builds the same columns
+from totals computed elsewhere (the compiled battery-electric pass, :mod:`qsim.sweeps.summaries`).
+:func:`single` turns one variant's columns into the totals of :meth:`qsim.core.result.Result.summary`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import DTypeLike, NDArray
+
+from qsim.core.audit import GROUPS, SINKS, SOURCES, Audit, integrate
+from qsim.core.cycle import Cycle
+from qsim.core.flows import Flows
+from qsim.core.vehicle import Vehicle, required
+from qsim.powertrains import registry
+
+Column = NDArray[Any]
+
+#: Scalar totals of :meth:`Result.summary` that are columns of the same name.
+TOTALS = ("duration_s", "distance_m", "test_mass_kg", "fuel_j", "fuel_g", "fuel_l", "fuel_l_per_100km",
+          "co2_g_per_km", "battery_j", "battery_terminal_j", "electric_wh_per_km", "soc_start", "soc_end",
+          "regen_j", "traction_j", "balance_residual_j", "throughput_j", "trace_miss_s", "trace_miss_intervals",
+          "trace_miss_worst_shortfall_w", "trace_miss_worst_time_s")
+
+#: Columns a powertrain adds through its declaration's ``columns`` hook (NaN for the others, so that
+#: every sweep row has them): the hybrids' charge-sustaining-corrected fuel
+#: (:mod:`qsim.strategies.cs_correction`), so that variants ending at different SOCs compare fairly.
+EXTRA = ("cs_factor", "fuel_cs_corrected_j", "fuel_cs_corrected_l_per_100km")
+
+# totals a single run reports as None where their column is NaN (no battery; the trace is met)
+_NULLABLE = ("soc_start", "soc_end", "trace_miss_worst_time_s")
+
+
+def col(x: Any, n: int, dtype: DTypeLike = float) -> Column:
+    """A per-variant column of length ``n`` from a scalar or an ``(n,)``, ``(n, 1)`` or ``(1,)`` value."""
+    a = np.asarray(x, dtype=dtype)
+    if a.size == n:
+        return a.reshape(n).copy()
+    if a.size == 1:
+        return np.full(n, a.reshape(()), dtype=dtype)
+    raise ValueError(f"expected {n} values per variant, got shape {a.shape}")
+
+
+def columns(flows: Flows, au: Audit, vehicle: Vehicle, cycle: Cycle, n: int) -> dict[str, Column]:
+    """Per-variant totals of a run over ``cycle`` (the evaluated trace), keyed as in
+    :meth:`qsim.core.result.Result.summary`.
+
+    Scalar totals keep their names; ``losses_j[line]`` becomes ``loss_<line>_j``,
+    ``loss_groups_j[g]`` ``loss_group_<g>_j`` and ``sources_j[k]`` ``source_<k>_j`` (lines the
+    powertrain does not have are NaN); ``trace_miss_limit`` is the most frequent limiting
+    component of the missed intervals (``None`` where the trace is met); :data:`EXTRA` come from
+    the powertrain's declaration. Every column has length ``n``.
+    """
+    dt = flows.intervals.dt_s
+
+    def tot(power: Any) -> Column:  # (integrated as it is: broadcasting first would round differently)
+        return col(integrate(power, dt), n)
+
+    part: dict[str, Any] = {"fuel_g": tot(flows.engine.fuel_rate_gps) if flows.engine is not None else None}
+    pt = registry.of(vehicle)
+    part["extra"] = pt.columns(vehicle, flows, n) if pt.columns is not None else {}
+    if flows.battery is not None:
+        b = flows.battery
+        part.update(battery_j=tot(b.chemical_power_w), battery_terminal_j=tot(b.terminal_power_w),
+                    soc_start=col(b.soc_start, n), soc_end=col(np.asarray(b.soc)[..., -1], n))
+    part["regen_j"] = tot(np.maximum(-flows.motor.mech_power_w, 0.0)) if flows.motor is not None else np.zeros(n)
+    part["traction_j"] = tot(np.maximum(flows.wheel.power_w, 0.0))
+    part["trace_miss"] = trace_miss(flows, n)
+    return assemble(part, au, vehicle, cycle, n)
+
+
+def trace_miss(flows: Flows, n: int) -> dict[str, Column]:
+    """The trace-miss columns of :func:`columns` (see there)."""
+    iv = flows.intervals
+    lim = flows.limits
+    missed = np.broadcast_to(lim.missed, (n, iv.n))
+    any_miss = missed.any(axis=-1)
+    if not any_miss.any():
+        return trace_met(n)
+    out: dict[str, Column] = {"trace_miss_s": col(integrate(lim.missed, iv.dt_s), n),
+                              "trace_miss_intervals": np.count_nonzero(missed, axis=-1).astype(np.int64)}
+    shortfall = np.broadcast_to(lim.shortfall_w, (n, iv.n))
+    worst = np.argmax(shortfall, axis=-1)
+    rows = np.arange(n)
+    out["trace_miss_worst_shortfall_w"] = np.where(any_miss, shortfall[rows, worst], 0.0)
+    out["trace_miss_worst_time_s"] = np.where(any_miss, np.broadcast_to(iv.time_s, (n, iv.n))[rows, worst], np.nan)
+    limiting = np.broadcast_to(lim.limiting, (n, iv.n))  # (a property: computed once here)
+    counts = np.stack([np.count_nonzero(limiting == i, axis=-1) for i in range(len(lim.names))], axis=-1)
+    names = np.array(lim.names, dtype=object)
+    out["trace_miss_limit"] = np.where(any_miss, names[np.argmax(counts, axis=-1)], None)
+    return out
+
+
+def trace_met(n: int) -> dict[str, Column]:
+    """The trace-miss columns of ``n`` variants that meet the trace."""
+    return {"trace_miss_s": np.zeros(n), "trace_miss_intervals": np.zeros(n, dtype=np.int64),
+            "trace_miss_worst_shortfall_w": np.zeros(n), "trace_miss_worst_time_s": np.full(n, np.nan),
+            "trace_miss_limit": np.full(n, None, dtype=object)}
+
+
+def assemble(part: dict[str, Any], au: Audit, vehicle: Vehicle, cycle: Cycle, n: int) -> dict[str, Column]:
+    """The columns of :func:`columns` from the audit and the flows' totals ``part``: fuel mass (or
+    None), ``extra`` (any of :data:`EXTRA`), battery totals where there is a battery, regeneration,
+    traction and the trace-miss columns."""
+    e = au.energy_j
+    km = cycle.distance_m / 1000.0
+    nan = np.full(n, np.nan)
+    zero = np.zeros(n)
+    out: dict[str, Column] = {
+        "duration_s": np.full(n, cycle.duration_s),
+        "distance_m": np.full(n, cycle.distance_m),
+        "test_mass_kg": col(vehicle.road.mass_kg, n),
+    }
+    fuel_j = col(e["fuel"], n) if "fuel" in e else zero
+    fuel_g = fuel_l = co2_g = zero
+    if part["fuel_g"] is not None:
+        engine = required(vehicle, vehicle.engine, "engine")  # (it has an engine flow)
+        fuel_g = part["fuel_g"]
+        fuel_l = fuel_g / 1000.0 / col(engine.density_kgpl, n)
+        co2_g = fuel_g * col(engine.co2_gpg, n)
+    out.update(fuel_j=fuel_j, fuel_g=fuel_g, fuel_l=fuel_l,
+               fuel_l_per_100km=fuel_l / km * 100.0 if km > 0 else zero,
+               co2_g_per_km=co2_g / km if km > 0 else zero)
+    out.update({c: part["extra"].get(c, nan) for c in EXTRA})
+    battery_j = part.get("battery_j", zero)
+    out.update(battery_j=battery_j, battery_terminal_j=part.get("battery_terminal_j", zero),
+               electric_wh_per_km=battery_j / 3600.0 / km if km > 0 else zero,
+               soc_start=part.get("soc_start", nan), soc_end=part.get("soc_end", nan))
+    out["regen_j"] = part["regen_j"]
+    out["traction_j"] = part["traction_j"]
+    out["balance_residual_j"] = col(au.residual_j, n)
+    out["throughput_j"] = col(au.throughput_j, n)
+    out.update(part["trace_miss"])
+    losses = {k: col(e[k], n) for k in SINKS if k in e}
+    for k in SINKS:
+        out[f"loss_{k}_j"] = losses.get(k, nan)
+    for g, ks in GROUPS.items():
+        out[f"loss_group_{g}_j"] = sum((losses[k] for k in ks if k in losses), zero)
+    for k in SOURCES:
+        out[f"source_{k}_j"] = col(e[k], n) if k in e else nan
+    return out
+
+
+def single(cols: dict[str, Column], au: Audit) -> dict[str, Any]:
+    """The totals of one run (:meth:`qsim.core.result.Result.summary`, in its order) from its
+    columns (``n = 1``): Python scalars, None where a single run has no value, and the loss lines,
+    groups and sources nested, holding the lines the run's audit has."""
+    e = au.energy_j
+
+    def one(k: str) -> Any:
+        v = cols[k][0]
+        if k == "trace_miss_intervals":
+            return int(v)
+        if k == "trace_miss_limit":
+            return v
+        x = float(v)
+        return None if k in _NULLABLE and math.isnan(x) else x
+
+    out = {k: one(k) for k in TOTALS[:TOTALS.index("balance_residual_j")]}
+    out["losses_j"] = {k: float(cols[f"loss_{k}_j"][0]) for k in SINKS if k in e}
+    out["loss_groups_j"] = {g: float(cols[f"loss_group_{g}_j"][0]) for g in GROUPS}  # (0 for a group it lacks)
+    out["sources_j"] = {k: float(cols[f"source_{k}_j"][0]) for k in SOURCES if k in e}
+    out.update({k: one(k) for k in TOTALS[TOTALS.index("balance_residual_j"):]})
+    out["trace_miss_limit"] = one("trace_miss_limit")
+    return out
+
+
+def column_names() -> list[str]:
+    """Names of the columns :func:`columns` returns, in order."""
+    return ([*TOTALS, "trace_miss_limit", *EXTRA] + [f"loss_{k}_j" for k in SINKS]
+            + [f"loss_group_{g}_j" for g in GROUPS] + [f"source_{k}_j" for k in SOURCES])
+
+
+def empty_column(name: str, n: int) -> Column:
+    """A column of ``n`` variants without results (a failed variant's row)."""
+    if name == "trace_miss_limit":
+        return np.full(n, None, dtype=object)
+    if name == "trace_miss_intervals":
+        return np.zeros(n, dtype=np.int64)
+    return np.full(n, np.nan)
