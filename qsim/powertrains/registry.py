@@ -13,8 +13,9 @@ soc_init)`` and a module-level ``POWERTRAIN = Powertrain(...)``, and add its nam
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from qsim.core.errors import OptionError, did_you_mean
 

@@ -25,32 +25,32 @@ compiled (:func:`stacks`); otherwise a series hybrid is evaluated one vehicle at
 
 from __future__ import annotations
 
-from dataclasses import replace
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.stages import auxiliaries as aux_stage
+from qsim.battery.rint import BatteryFlow
 from qsim.core.audit import integrate
-from qsim.core.summary import EXTRA, col
-from qsim.core.flows import Flows, HybridFlows
-from qsim.powertrains.common import ElectricSide, battery_flow, electric_drive
-from qsim.powertrains.registry import Powertrain
-from qsim.strategies.cs_correction import J1711_WAIVER, corrected_fuel, cs_factors
 from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.feasibility import limits_bev
-from qsim.battery.rint import BatteryFlow
-from qsim.stages.genset import GensetFlow, genset_flow
+from qsim.core.flows import Flows, HybridFlows
+from qsim.core.summary import EXTRA, col
+from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
 from qsim.kernels.choice import AUTO_MIN_INTERVALS_SERIES
+from qsim.powertrains.common import ElectricSide, battery_flow, electric_drive
+from qsim.powertrains.registry import Powertrain
+from qsim.stages import auxiliaries as aux_stage
+from qsim.stages.genset import GensetFlow, genset_flow
+from qsim.strategies.cs_correction import J1711_WAIVER, corrected_fuel, cs_factors
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
 from qsim.strategies.problem import Decision, Problem
 from qsim.strategies.registry import RULE_BASED, check_name
 from qsim.strategies.registry import run as run_strategy
-from qsim.core.vehicle import Vehicle, required
 
 F64 = NDArray[np.float64]
 
