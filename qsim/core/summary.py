@@ -93,7 +93,9 @@ def trace_miss(flows: Flows, n: int) -> dict[str, Column]:
     limiting = np.broadcast_to(lim.limiting, (n, iv.n))  # (a property: computed once here)
     counts = np.stack([np.count_nonzero(limiting == i, axis=-1) for i in range(len(lim.names))], axis=-1)
     names = np.array(lim.names, dtype=object)
-    out["trace_miss_limit"] = np.where(any_miss, names[np.argmax(counts, axis=-1)], None)
+    limit = names[np.argmax(counts, axis=-1)]  # (a new array: fancy indexing copies)
+    limit[~any_miss] = None
+    out["trace_miss_limit"] = limit
     return out
 
 

@@ -14,7 +14,7 @@ from qsim.core.cycle import Cycle
 from qsim.core.summary import TOTALS, assemble, col, empty_column, trace_met
 from qsim.core.summary import column_names as summary_columns
 from qsim.core.summary import columns as summaries
-from qsim.io.vehicle import Vehicle
+from qsim.core.vehicle import Vehicle
 
 __all__ = ["TOTALS", "compiled_summaries", "empty_column", "summaries", "summary_columns"]
 
