@@ -108,8 +108,8 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     """Run the series-hybrid chain with the vehicle's ``[control] strategy`` (module docstring).
 
     Design variants stacked on a leading axis (see :func:`stacks`) give flows of shape (N, T);
-    their per-variant totals are then :func:`qsim.sweeps.summaries.summaries`' (the hybrid summary fields
-    of a single run are not computed)."""
+    their per-variant totals are then :func:`qsim.core.summary.columns`', with the CS-corrected fuel of
+    :func:`cs_corrected` (the other hybrid summary fields of a single run are not computed)."""
     soc0 = _soc(veh.soc_init if soc_init is None else soc_init)
     side = bus_demand(veh, iv)
     bus = side.bus_power_w
