@@ -43,10 +43,26 @@ from qsim.powertrains import registry
 from qsim.stages.accessories import bus_load
 from qsim.stages.brakes import drive_torque, friction_brakes, recovers
 from qsim.stages.driveline import _direct, _spinless, constant_efficiency_stage, reflected_limit
-from qsim.stages.motor import (electric_power, map_loss, over_power, over_speed, over_torque, power_limited,
-                               regen_torque_limit)
-from qsim.stages.roadload import (aero_force, coastdown_rolling_force, geared_inertia_power, grade_force,
-                                  inertia_force, kinetic_power, line_power, rolling_force, tractive_force)
+from qsim.stages.motor import (
+    electric_power,
+    map_loss,
+    over_power,
+    over_speed,
+    over_torque,
+    power_limited,
+    regen_torque_limit,
+)
+from qsim.stages.roadload import (
+    aero_force,
+    coastdown_rolling_force,
+    geared_inertia_power,
+    grade_force,
+    inertia_force,
+    kinetic_power,
+    line_power,
+    rolling_force,
+    tractive_force,
+)
 from qsim.stages.wheel import adhesion_limit, over_adhesion, wheel_state
 
 #: The per-interval quantities the pass integrates, in the order of its totals: the audit lines of a

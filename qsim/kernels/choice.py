@@ -51,12 +51,12 @@ def mode() -> str:
     return m
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _compiled(name: str = "rint"):
     """(the compiled module ``qsim.<name>`` or None, why not) — tried once per process."""
     try:
         mod = importlib.import_module(f"{__package__}.{name}")
-    except Exception as exc:  # numba missing, or it cannot compile or cache here (read-only install)
+    except Exception as exc:  # noqa: BLE001 — numba missing, or it cannot compile or cache here (read-only install)
         return None, f"{type(exc).__name__}: {exc}"
     return mod, ""
 

@@ -36,11 +36,23 @@ from qsim.stages.accessories import engine_load
 from qsim.stages.brakes import drive_torque, recovers
 from qsim.stages.clutch import clutch_closes, clutch_state
 from qsim.stages.driveline import _direct, constant_efficiency_stage, reflected_limit
-from qsim.stages.engine import (engine_braking, engine_over_speed, engine_over_torque, fuel_cut_off,
-                                scaled_fuel_rate, shared_firing)
+from qsim.stages.engine import (
+    engine_braking,
+    engine_over_speed,
+    engine_over_torque,
+    fuel_cut_off,
+    scaled_fuel_rate,
+    shared_firing,
+)
 from qsim.stages.gearbox import fuel_cost, penalised, tie
-from qsim.stages.roadload import (aero_force, coastdown_rolling_force, grade_force, inertia_force, rolling_force,
-                                  tractive_force)
+from qsim.stages.roadload import (
+    aero_force,
+    coastdown_rolling_force,
+    grade_force,
+    inertia_force,
+    rolling_force,
+    tractive_force,
+)
 from qsim.stages.wheel import adhesion_limit, over_adhesion, wheel_state
 
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from qsim.battery.fit import CyclerLog, fit_kibam, fit_rc, ocv_from_rests, ocv_table, read_cycler_csv
-from qsim.battery.rint import RintParams
 from qsim.battery.rc import RCParams, rc_current
+from qsim.battery.rint import RintParams
 
 ROOT = Path(__file__).parent.parent.parent
 LOG = Path(__file__).parent.parent / "data" / "nissan_leaf_hppc_25C.csv"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from qsim.battery.rint import CellTable, RintParams
 from qsim.battery.kibam import KibamParams, kibam, kibam_current, kibam_time_to_empty
+from qsim.battery.rint import CellTable, RintParams
 
 SOC = np.linspace(0.0, 1.0, 11)
 CELL = CellTable(SOC, 3.3 + 0.8 * SOC + 0.08 * np.sin(6.0 * SOC), np.full(11, 0.002), np.full(11, 0.0018),

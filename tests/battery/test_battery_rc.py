@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from qsim.battery.rint import CellTable, RintParams, rint
 from qsim.battery.rc import RCParams, affine_scan, first_order_response, rc, rc_current
+from qsim.battery.rint import CellTable, RintParams, rint
 
 SOC = np.linspace(0.0, 1.0, 11)
 
@@ -97,7 +97,8 @@ def test_exact_update_matches_ode_integration(n_branches):
     for i, (rb, tb) in enumerate(zip(p.branch_r_ohm, tau)):
         state = np.array([v0[i], 0.0])
         for k in range(n):
-            sol = solve_ivp(lambda t, y: [-y[0] / tb + current[k] * rb / tb, y[0] ** 2 / rb],
+            # solve_ivp calls the right-hand side before the loop moves on; the defaults bind this k, rb, tb
+            sol = solve_ivp(lambda t, y, k=k, rb=rb, tb=tb: [-y[0] / tb + current[k] * rb / tb, y[0] ** 2 / rb],
                             (0.0, dt[k]), state, rtol=1e-11, atol=1e-13)
             state = sol.y[:, -1]
             assert f.branch_voltage_v[i][k] == pytest.approx(state[0], rel=1e-8, abs=1e-10)

@@ -307,8 +307,8 @@ def test_the_stopping_rule_keeps_the_tolerance_on_a_car_pack(cycle):
     ``tol = 0`` (a car pack contracts by some 300× per pass, so that is round-off). Fails for a rule
     that stops a pass or two early (checked: stopping where the error estimated from the last two
     passes' contraction is below 1e4·tol)."""
-    from qsim.powertrains.common import electric_drive
     from qsim.core.cycle import discretise
+    from qsim.powertrains.common import electric_drive
 
     v = qsim.load_vehicle("compact_bev")
     iv = discretise(qsim.load_cycle(cycle))
@@ -324,8 +324,8 @@ def test_stacked_rows_get_exactly_the_solution_each_gets_alone():
     """A sweep stacks its variants as rows of one solve. Each row is judged converged on its own and
     keeps the pass it converges at, so its numbers are bit for bit those of its own run (a shared
     stopping decision would iterate some rows once more than alone: 1e-13 apart)."""
-    from qsim.powertrains.common import electric_drive
     from qsim.core.cycle import discretise
+    from qsim.powertrains.common import electric_drive
 
     v = qsim.load_vehicle("compact_bev")
     iv = discretise(qsim.load_cycle("us06"))

@@ -74,7 +74,7 @@ def test_each_stage_balances_its_own_power(loaded, vehicle):
     for cyc in ("udds", "us06"):
         f = qsim.simulate(veh, cyc).flows
         iv, rl, wh, br, fd, gb = f.intervals, f.road, f.wheel, f.brakes, f.final_drive, f.gearbox
-        close = dict(rtol=1e-9, atol=1e-6)
+        close = {"rtol": 1e-9, "atol": 1e-6}
         np.testing.assert_allclose(rl.aero_power_w + rl.rolling_power_w + rl.grade_power_w + rl.inertia_power_w
                                    + f.power_w.get("geared_inertia", 0.0), wh.power_w, **close)
         np.testing.assert_allclose(wh.power_w, rl.total_force_n * iv.speed_mps, **close)  # T·ω = F·v

@@ -31,15 +31,15 @@ from hypothesis import strategies as st
 
 import qsim
 from builders import cycle
-from qsim.sweeps import groups as G
-from qsim.sweeps.summaries import summary_columns
 from qsim.core.cycle import discretise
 from qsim.core.maps import Map2D
 from qsim.io.resources import bundled_names
+from qsim.sweeps import groups as G
+from qsim.sweeps.summaries import summary_columns
 
 pytest.importorskip("numba")
 
-from qsim.kernels import bev as bev_kernel  # noqa: E402
+from qsim.kernels import bev as bev_kernel
 
 CYCLES = bundled_names("cycles")
 AUDIT_LINES = bev_kernel.LINES[:13]

@@ -36,9 +36,8 @@ from qsim.stages.gearbox import TIE
 
 pytest.importorskip("numba")
 
-from qsim.powertrains import conventional as chain  # noqa: E402
-
 from qsim.kernels import gear as gear_kernel
+from qsim.powertrains import conventional as chain
 
 CYCLES = bundled_names("cycles")
 

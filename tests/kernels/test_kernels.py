@@ -12,11 +12,11 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
+from qsim.cli.app import cli
+from qsim.core.errors import OptionError
 from qsim.kernels import choice as kernels
 from qsim.sweeps.spec import SweepSpec, parse_set
 from qsim.sweeps.sweep import run_sweep
-from qsim.cli.app import cli
-from qsim.core.errors import OptionError
 
 
 def _spec(*sets, cycles=("udds",), vehicle="compact_bev"):

@@ -10,11 +10,11 @@ import pytest
 from click.testing import CliRunner
 
 import qsim
-from qsim.powertrains import power_net as pn
 from qsim.cli.app import QsimGroup
 from qsim.cli.real import powernet
 from qsim.core.cycle import Cycle
 from qsim.core.errors import QsimError
+from qsim.powertrains import power_net as pn
 
 NAME = "midsize_conventional_powernet"
 
@@ -121,7 +121,7 @@ def test_regulated_with_start_stop_recharges_the_battery():
     res = qsim.simulate(veh(**{"power_net.mode": "regulated", "engine.stop_at_standstill": True}), "udds")
     f = res.flows.power_net
     dt = res.flows.intervals.dt_s
-    e = lambda x: float(np.sum(x * dt))  # noqa: E731
+    e = lambda x: float(np.sum(x * dt))
     b = f.battery
     assert e(b.chemical_power_w * (b.chemical_power_w > 0)) > 0  # it did discharge at the stops
     assert e(f.alternator_electric_w) == pytest.approx(e(f.loads_w) - e(b.chemical_power_w) + e(b.internal_loss_w),

@@ -62,8 +62,8 @@ def test_wheel_side_matches_the_bev_chain(veh):
     """The series chain's wheel side is the electric chain's: same motor demand as a BEV built from
     the same file without engine and generator."""
     from qsim.core.cycle import discretise
-    from qsim.powertrains.series_hev import bus_demand
     from qsim.io.vehicle import build_vehicle
+    from qsim.powertrains.series_hev import bus_demand
 
     raw = {k: v for k, v in veh.raw.items() if k not in ("engine", "generator", "genset", "control")}
     raw["powertrain"] = "bev"
@@ -161,13 +161,13 @@ def test_cli_error_line_and_run(tmp_path):
     p = variant(tmp_path, a=("[control.thermostat]\nsoc_low = 0.5\nsoc_high = 0.7",
                              "[control.thermostat]\nsoc_low = 0.7\nsoc_high = 0.6"))
     out = subprocess.run([sys.executable, "-m", "qsim", "run", str(p), "udds"], capture_output=True, text=True,
-                         cwd=ROOT)
+                         cwd=ROOT, check=False)
     assert out.returncode != 0
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("Error: ") and "control.thermostat" in lines[0]
     assert "Traceback" not in out.stderr
     ok = subprocess.run([sys.executable, "-m", "qsim", "run", "series_hev", "udds", "--format", "json"],
-                        capture_output=True, text=True, cwd=ROOT)
+                        capture_output=True, text=True, cwd=ROOT, check=False)
     assert ok.returncode == 0, ok.stderr
     s = json.loads(ok.stdout)
     assert s["powertrain"] == "series_hev" and s["fuel_cs_corrected_l_per_100km"] > 0

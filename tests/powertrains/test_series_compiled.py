@@ -17,15 +17,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import qsim
-from qsim.kernels import choice as kernels
 from qsim.battery.rint import CellTable, RintParams
 from qsim.core.cycle import discretise
+from qsim.kernels import choice as kernels
+from qsim.powertrains import registry
 from qsim.powertrains.series_hev import bus_demand, problem, stacks, with_strategy
 from qsim.strategies.registry import run
 from qsim.sweeps.groups import evaluate_group
 from qsim.sweeps.spec import SweepSpec, parse_spec
 from qsim.sweeps.sweep import prepare
-from qsim.powertrains import registry
 
 pytest.importorskip("numba")
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import qsim
-from qsim.stages import auxiliaries as aux
 from qsim.core.cycle import Cycle, discretise
 from qsim.core.errors import QsimError
 from qsim.io.route import Route, load_route, to_cycle
+from qsim.stages import auxiliaries as aux
 
 G_DEFAULT = 100.0 + 0.03 * aux.CP_AIR_JPKGK  # UA + ṁ·c_p of the defaults, W/K
 
@@ -102,7 +102,7 @@ def test_turn_count_bundled_circuit():
     _, n_right = aux.turn_signals(-k, iv.speed_mps, iv.dt_s, replace(p))
     assert int(n) == 12  # 6 corners a lap
     assert int(n_right) == 12
-    left_only, n_left = aux.turn_signals(np.maximum(k, 0.0), iv.speed_mps, iv.dt_s, p)
+    _left_only, n_left = aux.turn_signals(np.maximum(k, 0.0), iv.speed_mps, iv.dt_s, p)
     assert int(n_left) == 10  # 5 left corners a lap, 1 right
 
 

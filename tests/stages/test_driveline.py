@@ -16,12 +16,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from builders import G
+from qsim.core.cycle import Intervals
+from qsim.core.maps import Map2D
 from qsim.stages.brakes import BrakeParams, split
 from qsim.stages.clutch import clutch
-from qsim.core.cycle import Intervals
 from qsim.stages.driveline import GearStageParams, gear_stage, wheel_torque_limit
 from qsim.stages.gearbox import choose, neutral, prescribed
-from qsim.core.maps import Map2D
 from qsim.stages.wheel import WheelParams, wheel
 
 

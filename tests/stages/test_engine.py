@@ -17,10 +17,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import qsim
-from builders import G, GASOLINE_LHV_JPKG as LHV, conventional_file, cycle, willans_fuel_gps
-from qsim.stages.engine import EngineParams, drag_torque, engine, fuel_rate
-from qsim.io.resources import bundled_names
+from builders import GASOLINE_LHV_JPKG as LHV
+from builders import G, conventional_file, cycle, willans_fuel_gps
 from qsim.core.maps import Curve, Map2D
+from qsim.io.resources import bundled_names
+from qsim.stages.engine import EngineParams, drag_torque, engine, fuel_rate
 
 # the test car (builders.CONV_BASE)
 M, CD_A, CRR, RHO, R_W = 1200.0, 0.3 * 2.0, 0.01, 1.2, 0.3
@@ -50,9 +51,10 @@ def arr(*x):
 
 def params(**kw) -> EngineParams:
     w, t = np.array([50.0, 700.0]), np.array([0.0, 200.0])
-    base = dict(fuel_map=Map2D(w, t, willans_fuel_gps(w[:, None], t[None, :]), policy="extrapolate"),
-                max_torque=Curve(w, np.full(2, 200.0)), closed_throttle_torque=Curve(w, np.full(2, -20.0)),
-                idle_speed_radps=IDLE, max_speed_radps=700.0, lhv_jpkg=LHV, density_kgpl=0.749, co2_gpg=3.17)
+    base = {"fuel_map": Map2D(w, t, willans_fuel_gps(w[:, None], t[None, :]), policy="extrapolate"),
+            "max_torque": Curve(w, np.full(2, 200.0)), "closed_throttle_torque": Curve(w, np.full(2, -20.0)),
+            "idle_speed_radps": IDLE, "max_speed_radps": 700.0, "lhv_jpkg": LHV, "density_kgpl": 0.749,
+            "co2_gpg": 3.17}
     base.update(kw)
     return EngineParams(**base)
 

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 import qsim
+from qsim.core.errors import VehicleError
+from qsim.io.resources import data_dir
 from qsim.stages import engine as engine_stage
 from qsim.stages import motor as motor_stage
-from qsim.core.errors import VehicleError
 from qsim.stages.genset import genset_flow, operating_line, starts_of, willans_above_curve
-from qsim.io.resources import data_dir
 
 
 @pytest.fixture(scope="module")

@@ -117,8 +117,8 @@ R, I0, ETA_C = 0.42, 0.6, 0.95
 
 
 def dc(**kw) -> MotorParams:
-    base = dict(model="dc", k_nm_per_a=K, resistance_ohm=R, no_load_current_a=I0, max_current_a=30.0,
-                supply_voltage_v=48.0, controller_efficiency=ETA_C)
+    base = {"model": "dc", "k_nm_per_a": K, "resistance_ohm": R, "no_load_current_a": I0, "max_current_a": 30.0,
+            "supply_voltage_v": 48.0, "controller_efficiency": ETA_C}
     base.update(kw)
     return MotorParams(**base)
 

@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 
 import qsim
-from builders import G, bev_file, merge, write_toml, BEV_BASE
+from builders import BEV_BASE, G, bev_file, merge, write_toml
 from qsim.stages.roadload import RoadLoadParams, road_load
 
 RHO, CD, AREA, CRR, MASS = 1.2, 0.3, 2.0, 0.01, 1500.0
 
 
 def physical(**kw) -> RoadLoadParams:
-    base = dict(model="physical", mass_kg=MASS, drag_coefficient=CD, frontal_area_m2=AREA,
-                air_density_kgpm3=RHO, rolling_coefficient=CRR)
+    base = {"model": "physical", "mass_kg": MASS, "drag_coefficient": CD, "frontal_area_m2": AREA,
+            "air_density_kgpm3": RHO, "rolling_coefficient": CRR}
     base.update(kw)
     return RoadLoadParams(**base)
 
