@@ -4,9 +4,12 @@ Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-1
 array fixed point of :func:`qsim.battery.rint.rint` (numpy only) and the compiled loop of
 :mod:`qsim.kernels.rint` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. A
 conventional car's ``min_fuel`` gear choice likewise has two: the array pass over every gear
-(:func:`qsim.powertrains.conventional.driveline`) and the compiled choice of :mod:`qsim.kernels.gear`, which picks the
-same gears (the run is then the same to the bit): a UDDS run in about two thirds of the time
-(``benchmarks/bench_core.py``: 0.93–1.00 against 1.43–1.54 ms). The compiled ones
+(:func:`qsim.powertrains.conventional.driveline`) and the compiled choice of :mod:`qsim.kernels.gear`, whose costs
+are the array pass's to round-off and which breaks ties by the same rule (:func:`qsim.stages.gearbox.tie`: among
+gears whose cost lies within ``TIE·(1 + |least|)`` of the cheapest the lowest wins), so it picks the same gears
+but where costs tie, and the run agrees within the tolerances ``tests/kernels/test_gear_kernel.py`` states. With
+it a UDDS run takes about two thirds of the time (``benchmarks/bench_core.py``: 0.93–1.00 against 1.43–1.54 ms).
+The compiled ones
 have a start-up cost, though: importing numba and loading the machine code takes about 1.4 s per
 process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
 
