@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+import math
 import sys
 import warnings
 from pathlib import Path
@@ -69,11 +70,11 @@ def _scalar_select(cond, a, b):
 
 
 def _scalar_maximum(a, b):
-    return a if (a >= b or a != a) else b
+    return a if (a >= b or math.isnan(a)) else b
 
 
 def _scalar_minimum(a, b):
-    return a if (a <= b or a != a) else b
+    return a if (a <= b or math.isnan(a)) else b
 
 
 def _scalar_index(x):

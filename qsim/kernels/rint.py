@@ -39,6 +39,9 @@ import numpy as np
 from qsim.battery.current import rint_current_a
 from qsim.kernels.compile import kernel
 from qsim.strategies.names import POWER_FOLLOWER, THERMOSTAT
+from qsim.strategies.rule_formulas import flag_flips, genset_bounds_w
+from qsim.strategies.rule_formulas import power_follower as follower_rule
+from qsim.strategies.rule_formulas import thermostat as thermostat_rule
 
 
 @numba.njit(cache=True, nogil=True)
@@ -109,15 +112,11 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
         for k in range(t):
             if ctl:
                 b = power[i, k]
-                hi = min(max(b + par[q, 4], 0.0), par[q, 6])  # battery charge limit, genset maximum
-                lo = min(max(par[q, 5], b - par[q, 3]), hi)  # genset minimum, battery discharge limit
-                want = flag or b > par[q, 3]
+                lo, hi = genset_bounds_w(b, par[q, 4], par[q, 3], par[q, 5], par[q, 6])
                 if ctl == 1:
-                    pg = min(max(par[q, 0], lo), hi)
+                    pg, want = thermostat_rule(b, flag, par[q, 0], lo, hi, par[q, 3])
                 else:
-                    request = b + (par[q, 0] if flag else 0.0)
-                    pg = min(max(request, lo), hi)
-                    want = want or request >= par[q, 9]
+                    pg, want = follower_rule(b, flag, par[q, 0], par[q, 9], lo, hi, par[q, 3])
                 if want != state and now >= since + (par[q, 7] if state else par[q, 8]) - 1e-9:
                     state = want
                     since = now
@@ -174,7 +173,7 @@ def soc_path(power, dt, soc0, rows, tol, xs, ocv_t, ocv_s, xr, r_t, r_s, out, in
             out[2, i, k] = cur
             out[3, i, k] = s_rep
             infeasible_out[i, k] = infeasible
-            if ctl and (s_rep > par[q, 2] if flag else s_rep < par[q, 1]):
+            if ctl and flag_flips(s_rep, flag, par[q, 1], par[q, 2]):
                 flag = not flag
                 events += 1
         if ctl:

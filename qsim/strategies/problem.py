@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from qsim.battery.current import rint_current_a
 from qsim.battery.rint import RintParams, rint_soc, rint_soc_tracks
 from qsim.stages.genset import GensetParams
+from qsim.strategies.rule_formulas import genset_bounds_w
 
 F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -189,6 +190,5 @@ def power_bounds(prob: Problem, bus_w: F64) -> tuple[F64, F64]:
     """Genset output bounds while running that keep the battery within its power limits:
     ``max(P_min, P_bus - P_dis) ≤ P_gen ≤ min(P_max, P_bus + P_chg)`` (the charge bound wins)."""
     g = prob.genset
-    hi = np.clip(bus_w + prob.charge_max_w, 0.0, g.max_power_w)
-    lo = np.minimum(np.maximum(g.min_power_w, bus_w - prob.discharge_max_w), hi)
+    lo, hi = genset_bounds_w(bus_w, prob.charge_max_w, prob.discharge_max_w, g.min_power_w, g.max_power_w)
     return lo, hi

@@ -37,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.kernels import choice as kernels
+from qsim.strategies import rule_formulas as rule
 from qsim.strategies.names import POWER_FOLLOWER, THERMOSTAT
 from qsim.strategies.problem import Decision, Problem, enforce_min_times, power_bounds, soc_tracks
 
@@ -56,9 +57,7 @@ def thermostat(prob: Problem) -> Decision:
     def plan(flag: bool, sl: slice):
         b = bus[sl]
         lo, hi = power_bounds(prob, b)
-        forced = b > prob.discharge_max_w
-        p = np.minimum(np.maximum(p_set, lo), hi)
-        return p, forced | flag
+        return rule.thermostat(b, flag, p_set, lo, hi, prob.discharge_max_w)
 
     p, on, events, path = _hysteresis(prob, THERMOSTAT, c.soc_low, c.soc_high, p_set, plan)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
@@ -85,11 +84,8 @@ def power_follower(prob: Problem) -> Decision:
 
     def plan(flag: bool, sl: slice):
         b = bus[sl]
-        request = b + (p_chg if flag else 0.0)
         lo, hi = power_bounds(prob, b)
-        p = np.minimum(np.maximum(request, lo), hi)
-        want = (request >= p_on) | flag | (b > prob.discharge_max_w)
-        return p, want
+        return rule.power_follower(b, flag, p_chg, p_on, lo, hi, prob.discharge_max_w)
 
     p, on, events, path = _hysteresis(prob, POWER_FOLLOWER, c.soc_low, c.soc_high, p_chg, plan, p_on)
     return Decision(genset_power_w=p, engine_on=on, soc_init=prob.soc_init,
@@ -107,8 +103,9 @@ def _hysteresis(prob: Problem, rule: str, soc_low: float, soc_high: float, level
                 on_power_w: float = 0.0):
     """(genset power, engine on, flag events, the pack's solution or None): compiled in one pass
     with the pack's SOC when :func:`compiled`, else by the event loop :func:`_hysteresis_run`. Both implement the same rule
-    (``plan`` and ``level_w``/``on_power_w`` describe it twice: as array code and as the
-    kernel's parameters); ``tests/powertrains/test_series_compiled.py`` checks that they decide alike."""
+    (the per-interval decisions are the formulas of :mod:`qsim.strategies.rule_formulas` in both;
+    the minimum on/off times an event loop here, a step there); ``tests/powertrains/test_series_compiled.py``
+    checks that they decide alike."""
     if not compiled(prob):
         return (*_hysteresis_run(prob, soc_low, soc_high, plan), None)
     g, b = prob.genset, prob.battery
@@ -146,7 +143,7 @@ def _hysteresis_run(prob: Problem, soc_low: float, soc_high: float, plan: Planne
         on = enforce_min_times(want, dt[sl], g.min_on_time_s, g.min_off_time_s, prev_on, elapsed)
         p = np.where(on, p, 0.0)
         s, s_it = soc_tracks(prob, bus[sl] - p, dt[sl], soc, soc_it)
-        cross = (s > soc_high) if flag else (s < soc_low)
+        cross = rule.flag_flips(s, flag, soc_low, soc_high)
         hit = np.flatnonzero(cross)
         m = int(hit[0]) + 1 if hit.size else end - k  # intervals kept
         p_out[k:k + m] = p[:m]

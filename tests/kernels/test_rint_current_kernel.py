@@ -16,7 +16,7 @@ from qsim.battery.current import rint_current_a
 
 numba = pytest.importorskip("numba")
 krint = pytest.importorskip("qsim.kernels.rint")
-from qsim.kernels.compile import compiled, salt, sources  # noqa: E402
+from qsim.kernels.compile import compiled, salt, sources
 
 compiled()  # (rint_current_a is then callable from compiled code)
 
@@ -59,7 +59,7 @@ def test_the_kernels_cache_keys_cover_the_rint_current():
     on battery/current.py too: an edited current never meets a kernel compiled from the old one."""
     from pathlib import Path
 
-    import qsim.battery.current as current
+    from qsim.battery import current
     from qsim.kernels import bev
 
     here = Path(current.__file__)
