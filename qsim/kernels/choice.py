@@ -2,16 +2,15 @@
 
 Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-10 tolerance): the
 array fixed point of :func:`qsim.battery.rint.rint` (numpy only) and the compiled loop of
-:mod:`qsim.kernels.rint` (``numba``, the ``qsim[fast]`` extra), 3–4× faster per interval. A
+:mod:`qsim.kernels.rint` (``numba``, the ``qsim[fast]`` extra), faster per interval. A
 conventional car's ``min_fuel`` gear choice likewise has two: the array pass over every gear
 (:func:`qsim.powertrains.conventional.driveline`) and the compiled choice of :mod:`qsim.kernels.gear`, whose costs
 are the array pass's to round-off and which breaks ties by the same rule (:func:`qsim.stages.gearbox.tie`: among
 gears whose cost lies within ``TIE·(1 + |least|)`` of the cheapest the lowest wins), so it picks the same gears
-but where costs tie, and the run agrees within the tolerances ``tests/kernels/test_gear_kernel.py`` states. With
-it a UDDS run takes about two thirds of the time (``benchmarks/bench_core.py``: 0.93–1.00 against 1.43–1.54 ms).
-The compiled ones
-have a start-up cost, though: importing numba and loading the machine code takes about 1.4 s per
-process, as long as the array solver needs for some 4 000 UDDS runs. Hence:
+but where costs tie, and the run agrees within the tolerances ``tests/kernels/test_gear_kernel.py`` states.
+The compiled ones have a start-up cost, though: importing numba and loading the machine code takes
+about as long as the array solver needs for some thousands of UDDS runs (the measurements:
+docs/internals.md, "Measured speeds"). Hence:
 
 ``QSIM_KERNELS`` (environment)
     ``auto`` (default): the array passes, except in a sweep (``qsim sweep``, :func:`qsim.sweeps.sweep.run_sweep`)
@@ -38,8 +37,8 @@ from qsim.core.errors import OptionError
 
 MODES = ("auto", "numpy", "numba")
 AUTO_MIN_INTERVALS = 4_000_000  # ≈ 3 000 UDDS variants: where the compiled solver's start-up pays
-# a series hybrid's rule strategy gains some 2.5 µs per interval compiled (event loop with six SOC
-# look-aheads → one pass), so there it pays from ≈ 400 UDDS variants
+# a series hybrid's rule strategy gains more per interval compiled (its event loop's SOC look-aheads
+# become one pass), so there it pays sooner, from ≈ 400 UDDS variants
 AUTO_MIN_INTERVALS_SERIES = 500_000
 # the compiled solver is in use for the sweep block being run (auto mode); a context variable, so
 # that the threads of a Dask worker running blocks side by side do not see each other's setting

@@ -26,9 +26,8 @@ the same numbers within the array solver's tolerance (``tests/battery/test_batte
 
 Interpolation is ``numpy.interp``'s: linear between table points, clamped at the ends; the search
 starts from the previous interval's table segment. Variants (rows) are independent and solved one
-after the other. Measured: 40–55 ns per interval and variant on the development machine (64–74 ns
-before the first guess and the first-evaluation stop, in the same session), against some 300 ns for
-the array solver's five or six passes.
+after the other (its speed against the array solver's five or six passes: docs/internals.md,
+"Measured speeds").
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ chain reports afterwards.
 When the compiled solver is in use (:mod:`qsim.kernels.choice`: ``QSIM_KERNELS=numba``, or a large sweep
 with numba installed) both rules run step by step instead, in the same compiled pass as the pack's
 SOC (:func:`qsim.kernels.rint.hysteresis`): the same decisions (one interval's SOC is solved to the
-same tolerance either way), some 20× faster, and for design variants stacked on a leading axis
+same tolerance either way), faster, and for design variants stacked on a leading axis
 too — which is how a sweep evaluates series hybrids in array passes.
 """
 
