@@ -29,54 +29,64 @@ import hashlib
 import inspect
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
+
+#: what a formula takes and gives: scalars (the compiled loops) or arrays (the array passes)
+FloatOrArray = float | NDArray[np.float64]
+BoolOrArray = bool | NDArray[np.bool_]
+#: any numbers, float or integer (an index), scalar or array
+Numbers = float | NDArray[Any]
+_Fn = TypeVar("_Fn", bound=Callable[..., Any])
 
 #: the formulas, in the order they were defined
 FORMULAS: list = []
 _registered: set = set()
 
 
-def formula(fn):
+def formula(fn: _Fn) -> _Fn:
     """Mark ``fn`` a stage formula (returned unchanged: the array path calls it as it is)."""
     FORMULAS.append(fn)
     return fn
 
 
-def select(cond, a, b):
+def select(cond: BoolOrArray, a: Numbers, b: Numbers) -> Numbers:
     """``a`` where ``cond``, else ``b``, element-wise (``np.where``); compiled, the scalar conditional."""
     return np.where(cond, a, b)
 
 
-def maximum(a, b):
+def maximum(a: Numbers, b: Numbers) -> Numbers:
     """``np.maximum`` (NaN-propagating); compiled, the scalar comparison."""
     return np.maximum(a, b)
 
 
-def minimum(a, b):
+def minimum(a: Numbers, b: Numbers) -> Numbers:
     """``np.minimum`` (NaN-propagating); compiled, the scalar comparison."""
     return np.minimum(a, b)
 
 
-def to_index(x):
+def to_index(x: Numbers) -> int | NDArray[np.intp]:
     """``x`` (≥ 0) truncated to an index: ``astype(np.intp)`` of an array; compiled, ``int(x)``."""
     return np.asarray(x).astype(np.intp)
 
 
-def _scalar_select(cond, a, b):
+def _scalar_select(cond: BoolOrArray, a: Numbers, b: Numbers) -> Numbers:  # (numba: the same signature)
     return a if cond else b
 
 
-def _scalar_maximum(a, b):
+def _scalar_maximum(a: Numbers, b: Numbers) -> Numbers:
     return a if (a >= b or a != a) else b
 
 
-def _scalar_minimum(a, b):
+def _scalar_minimum(a: Numbers, b: Numbers) -> Numbers:
     return a if (a <= b or a != a) else b
 
 
-def _scalar_index(x):
+def _scalar_index(x: Numbers) -> int | NDArray[np.intp]:
     return int(x)
 
 
