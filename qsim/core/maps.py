@@ -19,16 +19,21 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from qsim.core.errors import MapError, read_text_file
-from qsim.kernels.compile import formula, maximum, minimum, to_index
+from qsim.kernels.compile import FloatOrArray, Numbers, formula, maximum, minimum, to_index
 
 F64 = NDArray[np.float64]
+#: an index or indices into an axis (the compiled loops: one ``int``)
+Index = int | NDArray[np.intp]
+#: points located on a map's first axis (:meth:`Map2D.locate_x`): cells, fractions, fractions within [0, 1]
+XCells = tuple[NDArray[np.intp], F64, bool]
 POLICIES = ("clip", "extrapolate", "raise")
 
 
@@ -51,11 +56,13 @@ def _locate(axis: F64, q: F64, policy: str, name: str, source: str,
             v = float(np.asarray(q)[bad].flat[0])
             raise MapError(f"{name} {v:g} outside the map's range [{axis[0]:g}, {axis[-1]:g}]", file=source,
                            fix="extend the map or choose the 'clip' out-of-range policy")
-    return locate_cell(axis, step or 0.0, policy == "clip" or policy == "raise", q)
+    i, f = locate_cell(axis, step or 0.0, policy == "clip" or policy == "raise", q)
+    # (``q`` is an array, so its cells and fractions are: the formula is element-wise)
+    return cast(NDArray[np.intp], i), cast(F64, f)
 
 
 @formula
-def locate_cell(axis, step, clipped, q):
+def locate_cell(axis: F64, step: float, clipped: bool, q: FloatOrArray) -> tuple[Index, FloatOrArray]:
     """Cell index and fractional position of ``q`` on a strictly increasing ``axis`` (``step``: the
     axis's if uniform, located by arithmetic, else 0: a binary search); ``clipped``: ``q`` held
     within the axis first (else the edge cells extrapolate)."""
@@ -67,38 +74,39 @@ def locate_cell(axis, step, clipped, q):
         # truncation of pos clamped to [0, n − 2] (pos ≥ 0 already when clipped)
         i = to_index(minimum(pos, n - 2) if clipped else minimum(maximum(pos, 0.0), n - 2))
         return i, pos - i
-    i = minimum(maximum(np.searchsorted(axis, q, side="right") - 1, 0), n - 2)
+    # (the bounds of an index are an index: minimum's and maximum's signatures say only "numbers")
+    i = minimum(maximum(np.searchsorted(axis, q, side="right") - 1, 0), n - 2)  # type: ignore[assignment]
     x0 = axis[i]
     return i, (q - x0) / (axis[i + 1] - x0)
 
 
 @formula
-def bilinear(flat, dflat, ny, i, fx, j, fy):
+def bilinear(flat: F64, dflat: F64, ny: int, i: Index, fx: FloatOrArray, j: Index, fy: FloatOrArray) -> FloatOrArray:
     """The bilinear interpolation of a grid (flat values ``flat`` and second-axis steps ``dflat``,
     ``ny`` columns) in cell ``(i, j)`` at fractions ``(fx, fy)``: ``z00 + (z01 − z00)·fy`` with the
     step gathered (the same number, one pass fewer), then along the first axis."""
     base = i * ny + j
     up = base + ny
-    a = flat[base] + dflat[base] * fy
-    b = flat[up] + dflat[up] * fy
+    a: FloatOrArray = flat[base] + dflat[base] * fy
+    b: FloatOrArray = flat[up] + dflat[up] * fy
     return a + (b - a) * fx
 
 
 @formula
-def along(col, i, f):
+def along(col: F64, i: Index, f: FloatOrArray) -> FloatOrArray:
     """A column of values over the first axis (``col``) interpolated in cell ``i`` at fraction ``f``."""
     a = col[i]
     return a + (col[i + 1] - a) * f
 
 
 @formula
-def held(f):
+def held(f: FloatOrArray) -> Numbers:
     """A fraction held within [0, 1] (a curve constant beyond its ends)."""
     return minimum(maximum(f, 0.0), 1.0)
 
 
 @formula
-def curve_at(y, dy, i, f):
+def curve_at(y: F64, dy: F64, i: Index, f: Numbers) -> FloatOrArray:
     """A piecewise-linear curve (values ``y``, steps ``dy``) in cell ``i`` at fraction ``f``."""
     return y[i] + dy[i] * f
 
@@ -115,6 +123,14 @@ class Map2D:
     z_name: str = "value"
     source: str = ""
     policy: str = "clip"
+    # derived from the grid (no __init__ argument, so dataclasses.replace derives them afresh): the axes'
+    # steps where uniform, the values flat and their steps along the second axis; the values at a
+    # fixed second-axis value over the first (:meth:`at_x_along`), a cache
+    _x_step: float | None = field(init=False, repr=False, compare=False)
+    _y_step: float | None = field(init=False, repr=False, compare=False)
+    _flat: F64 = field(init=False, repr=False, compare=False)
+    _dflat: F64 = field(init=False, repr=False, compare=False)
+    _along: dict[float, F64] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.z.shape != (self.x.size, self.y.size):
@@ -145,7 +161,7 @@ class Map2D:
         i, f = _locate(self.x, np.asarray(xq, dtype=float), self.policy, self.x_name, self.source, self._x_step)
         return i, f, self.policy != "extrapolate"
 
-    def at_x(self, x_cells: tuple, yq: ArrayLike) -> F64:
+    def at_x(self, x_cells: XCells, yq: ArrayLike) -> F64:
         """Bilinear interpolation with the first axis already located (:meth:`locate_x`)."""
         i, fx, _ = x_cells
         yq = np.asarray(yq, dtype=float)
@@ -155,24 +171,25 @@ class Map2D:
         base = i * ny + j
         up = base + ny
         # z00 + (z01 − z00)·fy with the step z01 − z00 gathered (the same number, one pass fewer)
-        a = flat[base] + dflat[base] * fy
-        b = flat[up] + dflat[up] * fy
+        a: F64 = flat[base] + dflat[base] * fy
+        b: F64 = flat[up] + dflat[up] * fy
         return a + (b - a) * fx
 
-    def at_x_along(self, x_cells: tuple, y: float) -> F64:
+    def at_x_along(self, x_cells: XCells, y: float) -> F64:
         """:meth:`at_x` at one value ``y`` of the second axis for every point: the map's values at
         ``y`` over its first axis are computed once (as :meth:`at_x` computes them: the same
         operations, so the same bits) and interpolated along it — two gathers instead of four."""
-        cols = self.__dict__.setdefault("_along", {})  # (immutable map: a cache, not state)
+        cols = self._along  # (immutable map: a cache, not state)
         col = cols.get(y)
         if col is None:
             j, fy = _locate(self.y, np.array([y], dtype=float), self.policy, self.y_name, self.source, self._y_step)
             base = np.arange(self.x.size) * self.y.size + j
             col = cols[y] = self._flat[base] + self._dflat[base] * fy
         i, fx, _ = x_cells
-        return along(col, i, fx)
+        # (cells and fractions of arrays: an array, the formula is element-wise)
+        return cast(F64, along(col, i, fx))
 
-    def with_policy(self, policy: str) -> "Map2D":
+    def with_policy(self, policy: str) -> Map2D:
         return replace(self, policy=policy)
 
 
@@ -185,22 +202,24 @@ class Curve:
     x_name: str = "speed_radps"
     y_name: str = "value"
     source: str = ""
+    _dy: F64 = field(init=False, repr=False, compare=False)  # derived: see __post_init__
 
     def __post_init__(self) -> None:
         # the steps y[k+1] − y[k] (for :meth:`at`; a last 0 where a one-point curve has none)
         object.__setattr__(self, "_dy", np.append(np.diff(np.asarray(self.y, dtype=float)), 0.0))
 
-    def __call__(self, xq: ArrayLike) -> F64:
+    def __call__(self, xq: F64) -> F64:
         return np.interp(xq, self.x, self.y)
 
-    def at(self, x_cells: tuple) -> F64:
+    def at(self, x_cells: XCells) -> F64:
         """The curve at points already located on its axis (cells and fractions from
         :meth:`Map2D.locate_x` of a map on the same axis, see :meth:`shares_axis`). Fractions outside
         [0, 1] (a map that extrapolates) are clipped: the curve is held constant beyond its ends."""
         i, f, inside = x_cells
-        return curve_at(self.y, self._dy, i, f if inside else held(f))
+        # (cells and fractions of arrays: an array, the formula is element-wise)
+        return cast(F64, curve_at(self.y, self._dy, i, f if inside else held(f)))
 
-    def shares_axis(self, m: "Map2D") -> bool:
+    def shares_axis(self, m: Map2D) -> bool:
         """Whether :meth:`at` may take ``m``'s located points: the same axis."""
         return self.x.shape == m.x.shape and bool(np.array_equal(self.x, m.x))
 
