@@ -181,6 +181,8 @@ def _digest(obj, h) -> None:
     elif dataclasses.is_dataclass(obj):
         h.update(type(obj).__name__.encode())
         for f in dataclasses.fields(obj):
+            if not f.init:  # (derived from the other fields, or a cache: not what the object is made of)
+                continue
             h.update(f.name.encode())
             _digest(getattr(obj, f.name), h)
     else:
