@@ -49,9 +49,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.battery.rint import CellTable, RintParams
 from qsim.battery.kibam import KibamParams, kibam_current
 from qsim.battery.rc import RCParams, first_order_response, rc_current
+from qsim.battery.rint import CellTable, RintParams
 from qsim.core.errors import QsimError
 
 F64 = NDArray[np.float64]

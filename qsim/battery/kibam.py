@@ -48,8 +48,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from qsim.battery.rint import BatteryFlow, RintParams, fixed_point_current_a, quadratic_current_a
 from qsim.battery.rc import decay_factors, first_order_response
+from qsim.battery.rint import BatteryFlow, RintParams, fixed_point_current_a, quadratic_current_a
 
 F64 = NDArray[np.float64]
 

@@ -168,7 +168,7 @@ def first_order_response(u: ArrayLike, dt_s: ArrayLike, tau_s: float, gain: floa
         b = gain * float(-np.expm1(-dt.flat[0] / tau_s))
         filtered: F64 = lfilter([b], [1.0, -pole], u, axis=-1, zi=(pole * x0)[..., None])[0]
         return filtered
-    a, g = decay_factors(dt, tau_s)
+    a, _g = decay_factors(dt, tau_s)
     big_a, big_b = affine_scan(a, gain * (1.0 - a) * u)
     x: F64 = big_b + big_a * x0[..., None]
     return x

@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.io.csv_table import read_csv_table
 from qsim.core.errors import CycleError, QsimError
+from qsim.io.csv_table import read_csv_table
 from qsim.io.resources import resolve
 
 F64 = NDArray[np.float64]

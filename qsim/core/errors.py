@@ -25,7 +25,7 @@ class QsimError(Exception):
             text += f" ({self.fix})"
         return text
 
-    def with_file(self, file: str) -> "QsimError":
+    def with_file(self, file: str) -> QsimError:
         """Return a copy of this error that names ``file`` (if it names none yet)."""
         if self.file:
             return self

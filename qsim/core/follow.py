@@ -29,8 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.chain import evaluate
-from qsim.core.flows import Flows
 from qsim.core.cycle import Cycle, Intervals, discretise, with_speed
+from qsim.core.flows import Flows
 from qsim.core.vehicle import Vehicle
 
 F64 = NDArray[np.float64]

@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance  # (typeshed only: no runtime module)
 

@@ -20,7 +20,7 @@ def unit_of(name: str) -> str:
     if name in SPECIAL:
         return SPECIAL[name]
     best = ""
-    for suffix, unit in SUFFIXES.items():
+    for suffix in SUFFIXES:
         if name.endswith(suffix) and len(suffix) > len(best):
             best = suffix
     return SUFFIXES.get(best, "")

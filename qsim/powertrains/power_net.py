@@ -60,8 +60,8 @@ from numpy.typing import NDArray
 
 from qsim.battery.current import rint_current_a
 from qsim.core.errors import MapError, QsimError, VehicleError
-from qsim.core.solve import solve_increasing
 from qsim.core.maps import Curve, Map2D, check_increasing, grid_from_long, read_table
+from qsim.core.solve import solve_increasing
 from qsim.io.resources import resolve
 
 if TYPE_CHECKING:  # (the type name only)
@@ -246,7 +246,8 @@ def set_points(pn: PowerNetParams, loads_w: F64, capacity_w: F64, braking_budget
         v = b.ocv_v(soc)
         L, c = load[..., k], cap[..., k]
 
-        def room(level: float) -> F64:  # charge power (terminal) that brings the SOC to `level` in this interval, capped
+        # charge power (terminal) that brings the SOC to `level` in this interval, capped (called in this step only)
+        def room(level: float, soc: F64 = soc, v: F64 = v, k: int = k) -> F64:
             charge_w: F64 = np.clip((level - soc) * q_j_per_v * v / dt[..., k], 0.0, b.max_charge_power_w)
             return charge_w
 
