@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 import qsim
+from qsim.io.resources import bundled_names
 from qsim.powertrains import registry
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
 
@@ -165,3 +166,19 @@ def test_every_registered_powertrain_declares_itself(name):
 def test_an_unknown_powertrain_is_answered_with_the_known_names():
     with pytest.raises(qsim.QsimError, match="unknown powertrain 'bevv'; did you mean 'bev'"):
         registry.get("bevv")
+
+
+@pytest.mark.parametrize("vehicle", bundled_names("vehicles"))
+def test_a_run_has_only_the_audit_lines_and_stages_its_powertrain_declares(vehicle):
+    import importlib
+
+    from qsim.core.audit import SINKS, SOURCES
+
+    veh = qsim.load_vehicle(vehicle)
+    pt = registry.of(veh)
+    assert set(pt.audit_lines) <= set(SINKS) | set(SOURCES)
+    for stage in pt.stages:
+        importlib.import_module(f"qsim.stages.{stage}")
+    for cycle in ("udds", "us06"):
+        lines = set(qsim.simulate(veh, cycle).flows.power_w)
+        assert lines <= set(pt.audit_lines), lines - set(pt.audit_lines)

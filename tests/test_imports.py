@@ -43,7 +43,9 @@ def test_a_run_imports_neither_pandas_nor_scipy(vehicle, fmt):
 def test_a_battery_electric_run_does_not_load_the_engine_stages():
     mods = loaded("run", "compact_bev", "udds", "--format", "json")
     assert "qsim.battery.rint" in mods
-    assert not {"qsim.stages.engine", "qsim.stages.clutch", "qsim.powertrains.power_net", "qsim.powertrains.series_hev"} & mods
+    assert "qsim.powertrains.bev" in mods  # (the registry loaded the vehicle's powertrain, and only it)
+    assert not {"qsim.stages.engine", "qsim.stages.clutch", "qsim.powertrains.conventional", "qsim.powertrains.power_net",
+                "qsim.powertrains.series_hev", "qsim.stages.genset"} & mods
 
 
 def test_parquet_output_may_load_pandas_or_pyarrow(tmp_path):

@@ -47,4 +47,8 @@ POWERTRAIN = Powertrain(
     requires=("motor", "battery"), allows=("gearbox",),
     electric_traction=True, fuelled=False, battery_only=True, engine_drives_wheels=False,
     strategies=(), stacks=lambda veh: True, compiled_totals=True,
+    stages=("roadload", "wheel", "brakes", "driveline", "gearbox", "motor", "accessories", "auxiliaries"),
+    audit_lines=("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "geared_inertia", "motor", "accessories",
+                 *aux_stage.LINES, "battery_internal", "battery_coulombic", "battery_polarisation", "battery_stored",
+                 "unserved"),
 )

@@ -194,4 +194,10 @@ POWERTRAIN = Powertrain(
     requires=("engine", "gearbox"), allows=("power_net",),
     electric_traction=False, fuelled=True, battery_only=False, engine_drives_wheels=True,
     strategies=(), stacks=lambda veh: True, compiled_totals=False,
+    stages=("roadload", "wheel", "brakes", "driveline", "gearbox", "clutch", "engine", "accessories", "auxiliaries"),
+    audit_lines=("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "geared_inertia", "clutch_slip", "engine", "accessories",
+                 *aux_stage.LINES, "alternator", "lv_loads", "lv_battery_internal", "lv_battery_charge", "fuel",
+                 "unserved"),
+    # the idle and launch speeds enter a Python max(); the 12 V battery is stepped through time
+    unstackable=("engine.idle_speed_radps", "engine.launch_speed_radps"), unstackable_prefixes=("power_net.battery.",),
 )

@@ -56,7 +56,10 @@ class Powertrain:
     columns: Callable[[Vehicle, Flows, int], dict[str, Any]] | None = None
     with_strategy: Callable[[Vehicle, str], Vehicle] | None = None  # the vehicle under another strategy
     vs_optimum: Callable[[Vehicle, Intervals, Flows], Flows] | None = None  # the gap to the DP optimum
+    stages: tuple[str, ...] = ()  # the stage modules (qsim.stages.<name>) it sequences
+    audit_lines: tuple[str, ...] = ()  # the audit lines its runs may have (qsim.core.audit's names)
     unstackable: tuple[str, ...] = ()  # parameter paths that are structure for this powertrain's sweeps
+    unstackable_prefixes: tuple[str, ...] = ()  # whole subtrees of them
     sweep_auto_min_intervals: int | None = None  # where a sweep's compiled solver pays (None: the default)
 
 

@@ -244,4 +244,9 @@ POWERTRAIN = Powertrain(
     strategies=STRATEGY_NAMES, stacks=stacks, compiled_totals=False,
     with_strategy=with_strategy, vs_optimum=vs_optimum,
     sweep_auto_min_intervals=AUTO_MIN_INTERVALS_SERIES,
+    stages=("roadload", "wheel", "brakes", "driveline", "gearbox", "motor", "accessories", "auxiliaries", "genset"),
+    audit_lines=("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "geared_inertia", "motor", "generator", "engine", "accessories",
+                 *aux_stage.LINES, "battery_internal", "battery_coulombic", "battery_polarisation", "battery_stored",
+                 "fuel", "unserved"),
+    unstackable=("genset.line.best_index",),  # an index into the operating line's arrays
 )

@@ -24,21 +24,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.io.vehicle import Vehicle
+from qsim.powertrains import registry
 
 F64 = NDArray[np.float64]
 
 #: Vehicle fields that identify or describe the vehicle but are not stage parameters.
 NOT_PARAMETERS = frozenset({"name", "spec", "raw", "source", "sha256", "derived"})
 
-#: Numeric leaves the chain does not broadcast over variants: the gearbox efficiency is reshaped
-#: onto the gear candidate axis, the engine's idle and launch speeds enter a Python ``max``, and the
-#: genset's best operating point is an index into its operating line's arrays.
-UNSTACKABLE = frozenset({"gearbox.efficiency", "engine.idle_speed_radps", "engine.launch_speed_radps",
-                         "genset.line.best_index"})
-
-#: Subtrees the chain does not broadcast over variants: the 12 V power net's battery and set points
-#: are stepped through time with a state shaped after the operating points (``qsim.powertrains.power_net``).
-UNSTACKABLE_PREFIXES = ("power_net.battery.",)
+#: Numeric leaves no chain broadcasts over variants: the gearbox efficiency is reshaped onto the gear
+#: candidate axis. Each powertrain declares its own besides (``unstackable``, ``unstackable_prefixes``
+#: of :class:`qsim.powertrains.registry.Powertrain`).
+UNSTACKABLE = frozenset({"gearbox.efficiency"})
 
 #: The leaf that gives every flow from the wheel on one row per variant: the test mass enters the
 #: inertial force of every interval. Only with it stacked may the operating points stay ``(1, T)``
@@ -53,7 +49,9 @@ NARROW_EXCLUDES = frozenset({"accessories.electrical_power_w", "accessories.mech
 
 def unstackable(vehicle: Vehicle) -> frozenset[str]:
     """The numeric leaves of ``vehicle`` the chain cannot take as ``(N, 1)`` arrays (structure)."""
-    return UNSTACKABLE | {p for p in leaves(vehicle) if p.startswith(UNSTACKABLE_PREFIXES)}
+    pt = registry.of(vehicle)
+    prefixes = pt.unstackable_prefixes
+    return UNSTACKABLE | set(pt.unstackable) | {p for p in leaves(vehicle) if prefixes and p.startswith(prefixes)}
 
 
 def narrow(vehicle: Vehicle, stacked_paths: Iterable[str]) -> bool:

@@ -271,7 +271,7 @@ def test_a_stacked_pass_that_raises_is_a_bug_not_a_slower_run(udds, monkeypatch)
 
 
 def test_a_declared_unstackable_leaf_splits_the_variants(udds):
-    # the engine's idle speed enters a Python max (qsim.sweeps.stack.UNSTACKABLE): one group per
+    # the engine's idle speed enters a Python max (declared unstackable by the conventional powertrain): one group per
     # idle speed, the mass stacked within each, built from the file or composed from probes alike
     base = qsim.load_vehicle("midsize_conventional")
     assert "engine.idle_speed_radps" in unstackable(base)
@@ -374,8 +374,9 @@ def test_every_declared_stackable_leaf_stacks(name, overrides, solver):
                     if not np.allclose(got, exp, rtol=RTOL, atol=1e-6):
                         bad.append(f"{where}: line {line} differs ({got} vs {exp})")
                         break
-    assert not bad, ("leaves that do not stack (declare them in qsim.sweeps.stack: UNSTACKABLE, "
-                     "UNSTACKABLE_PREFIXES or NARROW_EXCLUDES):\n" + "\n".join(bad))
+    assert not bad, ("leaves that do not stack (declare them: the powertrain's unstackable or "
+                     "unstackable_prefixes, or qsim.sweeps.stack's UNSTACKABLE or NARROW_EXCLUDES):\n"
+                     + "\n".join(bad))
     assert checked > 20  # (most leaves perturb into valid vehicles)
 
 
