@@ -31,7 +31,7 @@ import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from numpy.typing import NDArray
@@ -39,9 +39,13 @@ from numpy.typing import NDArray
 #: what a formula takes and gives: scalars (the compiled loops) or arrays (the array passes)
 FloatOrArray = float | NDArray[np.float64]
 BoolOrArray = bool | NDArray[np.bool_]
+#: one of them, not a union: mypy checks a formula's body for each (``abs`` of a union is untypable)
+FloatOrArrayT = TypeVar("FloatOrArrayT", float, NDArray[np.float64])
 #: any numbers, float or integer (an index), scalar or array
 Numbers = float | NDArray[Any]
 _Fn = TypeVar("_Fn", bound=Callable[..., Any])
+F64 = NDArray[np.float64]
+Mask = NDArray[np.bool_]
 
 #: the formulas, in the order they were defined
 FORMULAS: list = []
@@ -52,6 +56,18 @@ def formula(fn: _Fn) -> _Fn:
     """Mark ``fn`` a stage formula (returned unchanged: the array path calls it as it is)."""
     FORMULAS.append(fn)
     return fn
+
+
+def arrays(x: FloatOrArray) -> F64:
+    """``x`` as it is, typed an array: what a formula gives an array stage. A formula is typed for
+    both callers (scalars in the compiled loops, arrays in the array passes); an array stage passes
+    arrays in, so gets arrays out. Typing only: the identity (its cost one function call)."""
+    return cast(F64, x)
+
+
+def masks(x: BoolOrArray) -> Mask:
+    """:func:`arrays` of a formula's mask: ``x`` as it is, typed a boolean array (typing only)."""
+    return cast(Mask, x)
 
 
 def select(cond: BoolOrArray, a: Numbers, b: Numbers) -> Numbers:

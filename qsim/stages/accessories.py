@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula
+from qsim.kernels.compile import FloatOrArray, arrays, formula
 
 F64 = NDArray[np.float64]
 
@@ -35,13 +35,14 @@ class AccessoryFlow:
 
 
 @formula
-def bus_load(electrical_w, mechanical_w):
+def bus_load(electrical_w: FloatOrArray, mechanical_w: FloatOrArray) -> FloatOrArray:
     """The bus-fed accessories' draw: electrical and (electrically driven) mechanical loads, W."""
     return electrical_w + mechanical_w
 
 
 @formula
-def engine_load(electrical_w, mechanical_w, alternator_efficiency):
+def engine_load(electrical_w: FloatOrArray, mechanical_w: FloatOrArray,
+                alternator_efficiency: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
     """(load, alternator loss, shaft power) of engine-driven accessories, W: the electrical loads
     through the alternator, ``P_shaft = P_mech + P_el/η_alt``."""
     alt_in = electrical_w / alternator_efficiency
@@ -65,5 +66,5 @@ def engine_driven(p: AccessoryParams, engine_on: NDArray[np.bool_]) -> Accessory
     el = np.where(engine_on, p.electrical_power_w, 0.0)
     mech = np.where(engine_on, p.mechanical_power_w, 0.0)
     load, alternator, shaft = engine_load(el, mech, p.alternator_efficiency)
-    return AccessoryFlow(load_w=load, alternator_loss_w=alternator, shaft_power_w=shaft,
+    return AccessoryFlow(load_w=arrays(load), alternator_loss_w=arrays(alternator), shaft_power_w=arrays(shaft),
                          bus_power_w=np.zeros(np.shape(engine_on)))

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula, maximum, select
+from qsim.kernels.compile import BoolOrArray, FloatOrArray, arrays, formula, maximum, select
 
 F64 = NDArray[np.float64]
 
@@ -37,21 +37,23 @@ class BrakeFlow:
 
 
 @formula
-def recovers(t_wheel, v, v_min):
+def recovers(t_wheel: FloatOrArray, v: FloatOrArray, v_min: FloatOrArray) -> BoolOrArray:
     """Whether the powertrain takes part of the wheel torque back: braking at or above ``v_min``
     (elsewhere its limit is not needed)."""
     return (t_wheel < 0.0) & (v >= v_min)
 
 
 @formula
-def drive_torque(t_wheel, v, share, v_min, limit):
+def drive_torque(t_wheel: FloatOrArray, v: FloatOrArray, share: FloatOrArray, v_min: FloatOrArray,
+                 limit: FloatOrArray) -> FloatOrArray:
     """The powertrain's part of the wheel torque: a braking torque's share down to the limit
     ``limit`` (≤ 0) from ``v_min`` on, none below it; traction unchanged (N·m)."""
     return select(t_wheel < 0.0, select(v >= v_min, maximum(share * t_wheel, limit), 0.0), t_wheel)
 
 
 @formula
-def friction_brakes(t_wheel, drive, w_wheel):
+def friction_brakes(t_wheel: FloatOrArray, drive: FloatOrArray,
+                    w_wheel: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]:
     """(friction torque ``T_w − T_drive`` ≤ 0, its loss ``−T_fric·ω`` ≥ 0)."""
     fric = t_wheel - drive
     # −T_fric·ω written T_fric·(−ω): the same number (IEEE products are sign-symmetric), the negation
@@ -64,4 +66,4 @@ def split(p: BrakeParams, wheel_torque_nm: F64, wheel_speed_radps: F64, speed_mp
     """Share the wheel torque between the powertrain and the friction brakes."""
     drive = drive_torque(wheel_torque_nm, speed_mps, p.regen_share, p.regen_min_speed_mps, regen_limit_nm)
     fric, loss = friction_brakes(wheel_torque_nm, drive, np.asarray(wheel_speed_radps))
-    return BrakeFlow(drive_torque_nm=drive, friction_torque_nm=fric, friction_loss_w=loss)
+    return BrakeFlow(drive_torque_nm=arrays(drive), friction_torque_nm=arrays(fric), friction_loss_w=arrays(loss))

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula, select
+from qsim.kernels.compile import BoolOrArray, FloatOrArray, arrays, formula, masks, select
 
 F64 = NDArray[np.float64]
 
@@ -32,7 +32,8 @@ class ClutchFlow:
 
 
 @formula
-def clutch_state(t_g, w_g, neutral, idle, w_launch):
+def clutch_state(t_g: FloatOrArray, w_g: FloatOrArray, neutral: BoolOrArray, idle: FloatOrArray,
+                 w_launch: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray, BoolOrArray, BoolOrArray]:
     """(engine speed, torque passed, open, slipping) of the clutch at the gearbox input's torque
     ``t_g`` and speed ``w_g`` (the module text; ``w_launch``: the launch speed, or idle)."""
     below = w_g < w_launch
@@ -44,13 +45,14 @@ def clutch_state(t_g, w_g, neutral, idle, w_launch):
 
 
 @formula
-def clutch_losses(t_g, w_g, torque, open_, slipping, w_launch):
+def clutch_losses(t_g: FloatOrArray, w_g: FloatOrArray, torque: FloatOrArray, open_: BoolOrArray,
+                  slipping: BoolOrArray, w_launch: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]:
     """(slip loss ``T·(ω_launch − ω_g)`` while slipping, W; positive demand an open clutch cannot carry, N·m)."""
     return (select(slipping, torque * (w_launch - w_g), 0.0), select(open_ & (t_g > 0.0), t_g, 0.0))
 
 
 @formula
-def clutch_closes(w_g, neutral, idle, w_launch):
+def clutch_closes(w_g: FloatOrArray, neutral: BoolOrArray, idle: float, w_launch: float) -> BoolOrArray:
     """Whether the clutch is closed whatever the torque: in gear, at or above the idle and launch speeds."""
     return (w_g >= max(idle, w_launch)) & np.logical_not(neutral)
 
@@ -61,15 +63,15 @@ def clutch(gearbox_torque_nm: F64, gearbox_speed_radps: F64, neutral: NDArray[np
     w_e, torque, open_, slipping = clutch_state(gearbox_torque_nm, gearbox_speed_radps, neutral, idle_speed_radps,
                                                 w_launch)
     slip, unmet = clutch_losses(gearbox_torque_nm, gearbox_speed_radps, torque, open_, slipping, w_launch)
-    return ClutchFlow(engine_speed_radps=w_e, torque_nm=torque, slip_loss_w=slip, open=open_,
-                      slipping=slipping, unmet_torque_nm=unmet)
+    return ClutchFlow(engine_speed_radps=arrays(w_e), torque_nm=arrays(torque), slip_loss_w=arrays(slip),
+                      open=masks(open_), slipping=masks(slipping), unmet_torque_nm=arrays(unmet))
 
 
 def closes(gearbox_speed_radps: F64, neutral: NDArray[np.bool_], idle_speed_radps: float,
            launch_speed_radps: float | None = None) -> NDArray[np.bool_]:
     """Where :func:`clutch` is closed whatever the torque (:func:`clutch_closes`)."""
     w_launch = idle_speed_radps if launch_speed_radps is None else launch_speed_radps
-    return clutch_closes(gearbox_speed_radps, neutral, idle_speed_radps, w_launch)
+    return masks(clutch_closes(gearbox_speed_radps, neutral, idle_speed_radps, w_launch))
 
 
 def open_driveline(open_: NDArray[np.bool_], gearbox_torque_nm: F64, gearbox_speed_radps: F64,

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula, select
+from qsim.kernels.compile import FloatOrArray, FloatOrArrayT, arrays, formula, select
 
 F64 = NDArray[np.float64]
 GRAVITY_MPS2 = 9.80665
@@ -68,57 +68,59 @@ class RoadLoad:
 
 
 @formula
-def aero_force(k_aero, v_air):
+def aero_force(k_aero: FloatOrArray, v_air: FloatOrArrayT) -> FloatOrArray:
     """Aerodynamic drag ``k·v_air·|v_air|`` (``k``: ½ρC_dA, or the coast-down C), N."""
     return k_aero * v_air * abs(v_air)
 
 
 @formula
-def rolling_force(mg, cos_g, c_r0, c_r1, v):
+def rolling_force(mg: FloatOrArray, cos_g: FloatOrArray, c_r0: FloatOrArray, c_r1: FloatOrArray,
+                  v: FloatOrArray) -> FloatOrArray:
     """Rolling resistance ``(m·g·cos θ)·(c_r0 + c_r1·v)`` while moving, else 0, N. (Masked before the
     mass multiplies in, so stacked variants' masses take one pass: +0 where at rest.)"""
     return (mg * cos_g) * select(v > 0.0, c_r0 + c_r1 * v, 0.0)
 
 
 @formula
-def coastdown_rolling_force(a, b, cos_g, v):
+def coastdown_rolling_force(a: FloatOrArray, b: FloatOrArray, cos_g: FloatOrArray, v: FloatOrArray) -> FloatOrArray:
     """The coast-down curve's ``(A + B·v)·cos θ`` while moving, else 0, N (measured on the level, it
     scales with the tyres' normal load)."""
     return select(v > 0.0, (a + b * v) * cos_g, 0.0)
 
 
 @formula
-def grade_force(mg, sin_g):
+def grade_force(mg: FloatOrArray, sin_g: FloatOrArray) -> FloatOrArray:
     """The slope's force ``(m·g)·sin θ``, N."""
     return mg * sin_g
 
 
 @formula
-def inertia_force(mass, rotating_mass, accel):
+def inertia_force(mass: FloatOrArray, rotating_mass: FloatOrArray, accel: FloatOrArray) -> FloatOrArray:
     """Inertia of the translating and rotating masses ``(m + m_rot)·a``, N."""
     return (mass + rotating_mass) * accel
 
 
 @formula
-def tractive_force(aero, rolling, grade, inertia):
+def tractive_force(aero: FloatOrArray, rolling: FloatOrArray, grade: FloatOrArray,
+                   inertia: FloatOrArray) -> FloatOrArray:
     """The wheels' tractive force, N (aero + rolling is never −0, so a grade of +0 changes no bit)."""
     return aero + rolling + grade + inertia
 
 
 @formula
-def line_power(force, v):
+def line_power(force: FloatOrArray, v: FloatOrArray) -> FloatOrArray:
     """A road-load line's power, force × mean speed, W."""
     return force * v
 
 
 @formula
-def kinetic_power(inertia, v, geared):
+def kinetic_power(inertia: FloatOrArray, v: FloatOrArray, geared: FloatOrArray) -> FloatOrArray:
     """The kinetic line: the inertial power less that of the geared rotating parts (``geared``), W."""
     return inertia * v - geared
 
 
 @formula
-def geared_inertia_power(geared_mass, accel, v):
+def geared_inertia_power(geared_mass: FloatOrArray, accel: FloatOrArray, v: FloatOrArray) -> FloatOrArray:
     """Inertial power of the rotating parts seen through the gear, W."""
     return geared_mass * accel * v
 
@@ -138,6 +140,8 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
         aero = aero_force(0.5 * p.air_density_kgpm3 * p.drag_coefficient * p.frontal_area_m2, v_air)
         rolling = rolling_force(mg, cos_g, p.rolling_coefficient, p.rolling_coefficient_spm, v)
     inertia = inertia_force(p.mass_kg, p.rotating_mass_kg, accel_mps2)
+    grade: FloatOrArray
+    grade_power: FloatOrArray
     if level:  # no grade force: one zero array (a read-only view for stacked variants) for it and its power
         m_shape, shape = np.shape(p.mass_kg), np.shape(v)
         if m_shape and m_shape != shape:  # (stacked variants' masses)
@@ -149,6 +153,7 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
         grade_power = line_power(grade, v)
         total = tractive_force(aero, rolling, grade, inertia)
     inertia_power = line_power(inertia, v)
+    geared: FloatOrArray
     if p.fixed_rotating_mass_kg is None:
         geared = 0.0
     else:
@@ -157,6 +162,8 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
         # (one gear: nothing is geared, geared is ±0, and subtracting it changes no nonzero power)
         if np.ndim(geared_mass) or geared_mass != 0.0:
             inertia_power = kinetic_power(inertia, v, geared)
-    return RoadLoad(aero_force_n=aero, rolling_force_n=rolling, grade_force_n=grade, inertia_force_n=inertia,
-                    total_force_n=total, aero_power_w=line_power(aero, v), rolling_power_w=line_power(rolling, v),
-                    grade_power_w=grade_power, inertia_power_w=inertia_power, geared_inertia_power_w=geared)
+    return RoadLoad(aero_force_n=arrays(aero), rolling_force_n=arrays(rolling), grade_force_n=arrays(grade),
+                    inertia_force_n=arrays(inertia), total_force_n=arrays(total),
+                    aero_power_w=arrays(line_power(aero, v)), rolling_power_w=arrays(line_power(rolling, v)),
+                    grade_power_w=arrays(grade_power), inertia_power_w=arrays(inertia_power),
+                    geared_inertia_power_w=geared)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula
+from qsim.kernels.compile import BoolOrArray, FloatOrArray, arrays, formula, masks
 from qsim.stages.roadload import GRAVITY_MPS2
 
 F64 = NDArray[np.float64]
@@ -36,7 +36,8 @@ class WheelFlow:
 
 
 @formula
-def wheel_state(force, v, radius):
+def wheel_state(force: FloatOrArray, v: FloatOrArray,
+                radius: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
     """(torque ``F·r``, speed ``v/r``, power) at the wheel."""
     torque = force * radius
     speed = v / radius
@@ -44,13 +45,13 @@ def wheel_state(force, v, radius):
 
 
 @formula
-def adhesion_limit(mu, driven_mass):
+def adhesion_limit(mu: FloatOrArray, driven_mass: FloatOrArray) -> FloatOrArray:
     """The most tractive force the driven wheels transmit, ``μ·m_driven·g``, N."""
     return mu * driven_mass * GRAVITY_MPS2
 
 
 @formula
-def over_adhesion(force, limit):
+def over_adhesion(force: FloatOrArray, limit: FloatOrArray) -> BoolOrArray:
     """Whether the tractive force exceeds the adhesion limit."""
     return force > limit
 
@@ -62,6 +63,6 @@ def wheel(p: WheelParams, force_n: F64, speed_mps: F64) -> WheelFlow:
         over = np.zeros(np.shape(force_n), dtype=bool)
     else:
         limit = adhesion_limit(p.adhesion_coefficient, p.driven_mass_kg)
-        over = over_adhesion(force_n, limit)
-    return WheelFlow(force_n=force_n, torque_nm=torque, speed_radps=speed, power_w=power,
+        over = masks(over_adhesion(force_n, limit))
+    return WheelFlow(force_n=force_n, torque_nm=arrays(torque), speed_radps=arrays(speed), power_w=arrays(power),
                      adhesion_limit_n=limit, over_adhesion=over)
