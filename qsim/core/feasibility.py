@@ -10,13 +10,44 @@ exactly instead).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula
+from qsim.kernels.compile import BoolOrArray, FloatOrArray, formula
+
+if TYPE_CHECKING:  # (the flow types only)
+    from qsim.stages.clutch import ClutchFlow
+    from qsim.stages.engine import EngineFlow
+    from qsim.stages.motor import MotorFlow
+    from qsim.stages.wheel import WheelFlow
 
 F64 = NDArray[np.float64]
+Mask = NDArray[np.bool_]
+
+
+class PackFlow(Protocol):
+    """What the limits read of the battery's flow (:class:`qsim.battery.rint.BatteryFlow`; a protocol,
+    as the battery module imports :func:`exceeds` from here)."""
+
+    @property
+    def terminal_power_w(self) -> F64: ...
+
+    @property
+    def unserved_w(self) -> F64: ...
+
+    @property
+    def over_power(self) -> Mask: ...
+
+    @property
+    def over_current(self) -> Mask: ...
+
+    @property
+    def soc_out_of_window(self) -> Mask: ...
+
+    @property
+    def voltage_out_of_range(self) -> Mask: ...
 
 
 @dataclass(frozen=True)
@@ -38,15 +69,16 @@ class Limits:
         return np.where(self.missed, np.maximum(self.wheel_power_w, 0.0) * (1.0 - self.ratio), 0.0)
 
 
-def exceeds(value: F64, limit, magnitude: bool = False) -> NDArray[np.bool_]:
+def exceeds(value: F64, limit: float | F64, magnitude: bool = False) -> NDArray[np.bool_]:
     """``value > limit`` (``|value| > limit`` with ``magnitude``) per element; a scalar limit of +∞
     (none set) is never exceeded, so the comparison passes are skipped."""
     if np.ndim(limit) == 0 and limit == np.inf:
         return np.zeros(np.shape(value), dtype=bool)
-    return (np.abs(value) if magnitude else value) > limit
+    over: NDArray[np.bool_] = (np.abs(value) if magnitude else value) > limit
+    return over
 
 
-def _stacked(*masks) -> NDArray[np.bool_]:
+def _stacked(*masks: BoolOrArray) -> NDArray[np.bool_]:
     """The masks on a leading axis, broadcast to one shape (``np.array`` when they share it already:
     a fifth of the cost of ``np.stack(np.broadcast_arrays(...))``)."""
     shape = np.shape(masks[0])
@@ -55,14 +87,17 @@ def _stacked(*masks) -> NDArray[np.bool_]:
     return np.stack(np.broadcast_arrays(*masks))
 
 
-def _ratio(limit, demand) -> F64:
+def _ratio(limit: float | F64, demand: F64) -> F64:
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # (subnormal demands)
         r = np.where(np.abs(demand) > 0, np.abs(limit) / np.abs(demand), 1.0)
-    return np.clip(np.nan_to_num(r, nan=1.0, posinf=1.0), 0.0, 1.0)
+    ratio: F64 = np.clip(np.nan_to_num(r, nan=1.0, posinf=1.0), 0.0, 1.0)
+    return ratio
 
 
 @formula
-def battery_misses(over_power, unserved_w, over_current, voltage_out_of_range, soc_out_of_window, terminal_w):
+def battery_misses(over_power: BoolOrArray, unserved_w: FloatOrArray, over_current: BoolOrArray,
+                   voltage_out_of_range: BoolOrArray, soc_out_of_window: BoolOrArray,
+                   terminal_w: FloatOrArray) -> tuple[BoolOrArray, BoolOrArray, BoolOrArray, BoolOrArray]:
     """(power, current, voltage, SOC) limits of the pack that miss the trace: each only while it
     discharges (charging limits are the brakes' and the regeneration limit's to keep), and any
     demand it could not serve."""
@@ -71,7 +106,7 @@ def battery_misses(over_power, unserved_w, over_current, voltage_out_of_range, s
             voltage_out_of_range & discharging, soc_out_of_window & discharging)
 
 
-def limits_bev(wh, mf, bat) -> Limits:
+def limits_bev(wh: WheelFlow, mf: MotorFlow, bat: PackFlow) -> Limits:
     """Limits of a battery-electric chain. Only a shortfall in traction misses the trace: excess
     braking goes to the friction brakes, so limits met while braking are not trace misses."""
     driving = wh.torque_nm > 0.0
@@ -84,7 +119,7 @@ def limits_bev(wh, mf, bat) -> Limits:
         bat.terminal_power_w)
     masks = _stacked(wh.over_adhesion, mf.over_power, mf.over_torque, mf.over_speed, battery_power,
                      over_current, low_voltage, empty) & driving
-    missed = masks.any(axis=0)
+    missed = np.asarray(masks.any(axis=0))  # (an array: masks has the limits on a leading axis)
     if not missed.any():
         return Limits(names=names, masks=masks, ratio=1.0, wheel_power_w=wh.power_w, missed=missed)
     ratio = np.minimum.reduce([
@@ -96,12 +131,13 @@ def limits_bev(wh, mf, bat) -> Limits:
     return Limits(names=names, masks=masks, ratio=ratio, wheel_power_w=wh.power_w, missed=missed)
 
 
-def limits_conventional(wh, ef, cl, stall, unserved_w) -> Limits:
+def limits_conventional(wh: WheelFlow, ef: EngineFlow, cl: ClutchFlow, stall: Mask,
+                        unserved_w: float | F64) -> Limits:
     driving = wh.torque_nm > 0.0
     names = ("adhesion", "engine_torque", "engine_speed", "engine_stall", "no_drive")
     no_drive = (unserved_w > 0) & driving & (wh.speed_radps > 0)
     masks = _stacked(wh.over_adhesion, ef.over_torque, ef.over_speed, stall, no_drive) & driving
-    missed = masks.any(axis=0)
+    missed = np.asarray(masks.any(axis=0))  # (an array: masks has the limits on a leading axis)
     if not missed.any():
         return Limits(names=names, masks=masks, ratio=1.0, wheel_power_w=wh.power_w, missed=missed)
     ratio = np.minimum.reduce([

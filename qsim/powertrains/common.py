@@ -15,6 +15,7 @@ from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.select import take, with_fields
 from qsim.core.vehicle import Vehicle, required
+from qsim.kernels.compile import arrays
 from qsim.stages import accessories as acc_stage
 from qsim.stages import auxiliaries as aux_stage
 from qsim.stages import brakes as brake_stage
@@ -133,8 +134,7 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> ElectricSide:
     cells = motor_stage.locate(m, w_motor)  # (also the speeds gb.input_speed_radps has: the same products)
     t_max, t_min = motor_stage.torque_limits(m, w_motor, cells)
     charge_w = battery.max_charge_power_w + veh.accessories.electrical_power_w
-    # (an array per design variant, which the stage takes: its `charge_power_w: float` is too narrow)
-    t_regen = motor_stage.regen_torque_limit(t_min, w_motor, veh.regen_max_torque_nm, charge_w)  # type: ignore[arg-type]
+    t_regen = arrays(motor_stage.regen_torque_limit(t_min, w_motor, veh.regen_max_torque_nm, charge_w))
     t_lim = wheel_torque_limit(veh.final_drive, veh.final_drive_ratio,
                                wheel_torque_limit(gearbox, gear_ratio, t_regen))
     br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)

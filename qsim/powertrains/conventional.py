@@ -21,9 +21,17 @@ from qsim.core.flows import Flows
 from qsim.core.select import take
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
+from qsim.kernels.compile import arrays
 from qsim.powertrains.common import full_shape, gears, in_gear, road_and_wheel
-from qsim.powertrains.power_net import (PowerNetFlow, PowerNetParams, alternator, electric_for_shaft, lv_battery,
-                                        max_electric_power, set_points)
+from qsim.powertrains.power_net import (
+    PowerNetFlow,
+    PowerNetParams,
+    alternator,
+    electric_for_shaft,
+    lv_battery,
+    max_electric_power,
+    set_points,
+)
 from qsim.powertrains.registry import Powertrain
 from qsim.stages import accessories as acc_stage
 from qsim.stages import auxiliaries as aux_stage
@@ -85,7 +93,7 @@ def driveline(veh: Vehicle, iv: Intervals,
         shape = full_shape(veh, ef.fuel_rate_gps, rl.total_force_n)
         stall = gearbox_stage.stall(cl, shape)  # below idle in a gear other than first
         infeasible = ef.over_torque | ef.over_speed | stall | wh.over_adhesion
-        idx = gearbox_stage.choose(cost=gearbox_stage.fuel_cost(ef.fuel_rate_gps, ef.speed_radps),
+        idx = gearbox_stage.choose(cost=arrays(gearbox_stage.fuel_cost(ef.fuel_rate_gps, ef.speed_radps)),
                                    infeasible=infeasible, shape=shape)
         rl, wh, br, fd, gb, cl, ef, acc, aux = take((rl, wh, br, fd, gb, cl, ef, acc, aux), idx, shape)
     else:

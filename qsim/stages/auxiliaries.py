@@ -278,7 +278,8 @@ def _rate(x: F64, time_s: F64) -> F64:
     tp = np.concatenate((t[..., 1:], t[..., -1:]), axis=-1)
     tm = np.concatenate((t[..., :1], t[..., :-1]), axis=-1)
     dt = tp - tm
-    return np.where(dt > 0, (xp - xm) / np.where(dt > 0, dt, 1.0), 0.0)
+    rate: F64 = np.where(dt > 0, (xp - xm) / np.where(dt > 0, dt, 1.0), 0.0)
+    return rate
 
 
 def steering(p: SteeringParams, curvature_1pm: F64, speed_mps: F64, mid_time_s: F64) -> F64:
@@ -287,7 +288,8 @@ def steering(p: SteeringParams, curvature_1pm: F64, speed_mps: F64, mid_time_s: 
     v = np.asarray(speed_mps, dtype=float)
     vh2 = p.half_speed_mps ** 2
     load = p.park_torque_nm * vh2 / (vh2 + v * v)
-    return p.standby_w + load * np.abs(delta_rate) / p.efficiency
+    power_w: F64 = p.standby_w + load * np.abs(delta_rate) / p.efficiency
+    return power_w
 
 
 # ------------------------------------------------------------------------------------ together
@@ -331,9 +333,12 @@ def switched(flow: AuxFlow | None, on: Mask) -> AuxFlow | None:
     """The loads only where ``on`` (an engine-fed power net while the engine runs)."""
     if flow is None:
         return None
-    z = {f: (None if getattr(flow, f) is None else np.where(on, getattr(flow, f), 0.0))
-         for f in ("hvac_w", "lighting_w", "steering_w", "other_loads_w")}
-    return replace(flow, **z)
+
+    def only_on(load_w: F64 | None) -> F64 | None:
+        return None if load_w is None else np.where(on, load_w, 0.0)
+
+    return replace(flow, hvac_w=only_on(flow.hvac_w), lighting_w=only_on(flow.lighting_w),
+                   steering_w=only_on(flow.steering_w), other_loads_w=only_on(flow.other_loads_w))
 
 
 def audit_lines(flow: AuxFlow | None) -> dict[str, F64]:

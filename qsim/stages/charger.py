@@ -28,12 +28,16 @@ A run that ends with more charge than it started with needs no recharge: its wal
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from qsim.battery.rint import RintParams, rint
 from qsim.core.errors import OptionError
+
+if TYPE_CHECKING:  # (the type name only)
+    from qsim.core.vehicle import Vehicle
 
 F64 = NDArray[np.float64]
 
@@ -66,7 +70,7 @@ DEFAULT_CHARGER = ChargerParams(
     source="qsim default, the vehicle file has no [charger] (an assumed Level 2 on-board charger)")
 
 
-def charger_params(vehicle, efficiency: float | None = None) -> ChargerParams:
+def charger_params(vehicle: Vehicle, efficiency: float | None = None) -> ChargerParams:
     """The vehicle's charger (``[charger]``), :data:`DEFAULT_CHARGER` without one.
 
     ``efficiency`` (0 < η ≤ 1) replaces the efficiency by a constant, e.g. from the command line.
@@ -110,7 +114,7 @@ class Recharge:
     def charger_loss_j(self) -> float:
         return self.ac_energy_j - self.dc_energy_j
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> dict[str, Any]:
         return {"soc_from": self.soc_from, "soc_to": self.soc_to, "dc_power_w": self.dc_power_w,
                 "duration_s": self.duration_s, "dc_energy_j": self.dc_energy_j,
                 "stored_energy_j": self.stored_energy_j, "battery_internal_loss_j": self.internal_loss_j,

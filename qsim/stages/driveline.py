@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.maps import Map2D
-from qsim.kernels.compile import formula, select
+from qsim.kernels.compile import FloatOrArray, arrays, formula, select
 
 F64 = NDArray[np.float64]
 
@@ -40,7 +40,7 @@ class GearFlow:
     loss_w: F64
 
 
-def _direct(p: GearStageParams, ratio) -> bool:
+def _direct(p: GearStageParams, ratio: float | F64) -> bool:
     """A stage that passes torque and speed through unchanged: ratio 1, efficiency 1, no loss map."""
     return (p.loss_map is None and np.ndim(ratio) == 0 and ratio == 1.0 and np.ndim(p.efficiency) == 0
             and p.efficiency == 1.0)
@@ -52,14 +52,15 @@ def _spinless(p: GearStageParams) -> bool:
 
 
 @formula
-def efficiency_torque(ideal, t_out, eta):
+def efficiency_torque(ideal: FloatOrArray, t_out: FloatOrArray, eta: FloatOrArray) -> FloatOrArray:
     """Input torque of a constant-efficiency stage from the ideal ``T_o/i``: ``/η`` when power flows
     to the wheels (``T_o ≥ 0``), ``·η`` when it flows back."""
     return select(t_out >= 0.0, ideal / eta, ideal * eta)
 
 
 @formula
-def stage_losses(t_in, w_in, t_out, w_out, spin_w, spinless):
+def stage_losses(t_in: FloatOrArray, w_in: FloatOrArray, t_out: FloatOrArray, w_out: FloatOrArray,
+                 spin_w: FloatOrArray, spinless: bool) -> tuple[FloatOrArray, FloatOrArray]:
     """(input torque with the spin loss's ``P_spin/ω_i`` while turning, loss ``T_i·ω_i − T_o·ω_o +
     P_spin``); ``spinless``: no spin loss (one scalar zero), the torque as it is."""
     if spinless:
@@ -70,7 +71,9 @@ def stage_losses(t_in, w_in, t_out, w_out, spin_w, spinless):
 
 
 @formula
-def constant_efficiency_stage(t_out, w_out, ratio, eta, spin_w, spinless):
+def constant_efficiency_stage(t_out: FloatOrArray, w_out: FloatOrArray, ratio: FloatOrArray, eta: FloatOrArray,
+                              spin_w: FloatOrArray,
+                              spinless: bool) -> tuple[FloatOrArray, FloatOrArray, FloatOrArray]:
     """(input torque, input speed, loss) of a constant-efficiency gear stage (the module text)."""
     w_in = w_out * ratio
     t_in = efficiency_torque(t_out / ratio, t_out, eta)
@@ -79,7 +82,7 @@ def constant_efficiency_stage(t_out, w_out, ratio, eta, spin_w, spinless):
 
 
 @formula
-def reflected_limit(limit, ratio, eta):
+def reflected_limit(limit: FloatOrArray, ratio: FloatOrArray, eta: FloatOrArray) -> FloatOrArray:
     """A (regenerating) input torque limit seen at the output: ``·i/η`` when negative, else ``·i·η``."""
     reflected = limit * ratio  # (once, for both branches: the same numbers)
     return select(limit < 0.0, reflected / eta, reflected * eta)
@@ -102,7 +105,7 @@ def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed
             ideal = torque_out_nm / ratio
             t_in, loss = stage_losses(ideal + np.abs(p.loss_map(w_in, ideal)), w_in, torque_out_nm,
                                       speed_out_radps, p.spin_loss_w, spinless)
-    return GearFlow(input_torque_nm=t_in, input_speed_radps=w_in, loss_w=loss)
+    return GearFlow(input_torque_nm=arrays(t_in), input_speed_radps=arrays(w_in), loss_w=arrays(loss))
 
 
 def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limit_nm: F64) -> F64:
@@ -115,4 +118,4 @@ def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limi
         return input_torque_limit_nm  # (what the formula below gives, without its passes)
     if p.loss_map is not None:
         return input_torque_limit_nm * ratio
-    return reflected_limit(input_torque_limit_nm, ratio, p.efficiency)
+    return arrays(reflected_limit(input_torque_limit_nm, ratio, p.efficiency))

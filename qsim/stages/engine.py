@@ -26,13 +26,23 @@ Scaling to another size follows ADVISOR: ``ṁ_s(ω, T) = s·ṁ(ω, T/s)``, env
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.core.maps import Curve, Map2D
-from qsim.kernels.compile import formula, maximum, minimum, select
+from qsim.core.maps import Curve, Map2D, XCells
+from qsim.kernels.compile import (
+    BoolOrArray,
+    FloatOrArray,
+    arrays,
+    formula,
+    masks,
+    maximum,
+    minimum,
+    select,
+)
 
 F64 = NDArray[np.float64]
 
@@ -52,6 +62,8 @@ class EngineParams:
     launch_speed_radps: float | None = None
     fuel_cut: bool = True
     stop_at_standstill: bool = False
+    #: the envelope curves share the fuel map's speed axis (set by __post_init__; the kernels read it)
+    _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # the envelope curves usually share the fuel map's speed axis (ADVISOR's do): then the engine
@@ -78,13 +90,14 @@ TOL = 1e-9
 
 
 @formula
-def scaled_fuel_rate(scale, value):
+def scaled_fuel_rate(scale: FloatOrArray, value: FloatOrArray) -> FloatOrArray:
     """The fuel rate of an engine scaled by ``s`` from the map's value at ``T/s``: ``s·ṁ``, floored at zero, g/s."""
     return maximum(scale * value, 0.0)
 
 
 @formula
-def fuel_cut_off(rate, torque, drag, idling):
+def fuel_cut_off(rate: FloatOrArray, torque: FloatOrArray, drag: FloatOrArray,
+                 idling: BoolOrArray) -> tuple[FloatOrArray, BoolOrArray]:
     """(fuel rate with cut-off at the drag torque — none there, to round-off of the chain's sums —,
     and whether the torque lies in the band between the drag and zero, where :func:`shared_firing` applies)."""
     overrun = (torque <= 0.0) & np.logical_not(idling)
@@ -93,61 +106,64 @@ def fuel_cut_off(rate, torque, drag, idling):
 
 
 @formula
-def shared_firing(rate, torque, drag, firing):
+def shared_firing(rate: FloatOrArray, torque: FloatOrArray, drag: FloatOrArray, firing: FloatOrArray) -> FloatOrArray:
     """The cheaper of light firing (``rate``) and an interval shared between cut-off and firing at zero
     torque (``firing``: ṁ(ω, 0)), ``ṁ(ω, 0)·(T − T_drag)/(−T_drag)``: continuous in ``T``."""
     return minimum(rate, firing * (torque - drag) / -drag)
 
 
 @formula
-def engine_over_torque(torque, t_max):
+def engine_over_torque(torque: FloatOrArray, t_max: FloatOrArray) -> BoolOrArray:
     return torque > t_max * (1 + TOL)
 
 
 @formula
-def engine_over_speed(speed, w_max):
+def engine_over_speed(speed: FloatOrArray, w_max: FloatOrArray) -> BoolOrArray:
     return speed > w_max * (1 + TOL)
 
 
 @formula
-def engine_braking(drag, shaft_load_w, speed, closed):
+def engine_braking(drag: FloatOrArray, shaft_load_w: FloatOrArray, speed: FloatOrArray,
+                   closed: BoolOrArray) -> FloatOrArray:
     """Engine braking at the gearbox input (≤ 0 where the drag wins): the drag torque less the shaft
     loads' torque where the clutch is closed, else 0 (``shaft_load_w`` at ``speed``, or at 1 where open)."""
     return select(closed, drag - shaft_load_w / select(closed, speed, 1.0), 0.0)
 
 
-def drag_torque(p: EngineParams, speed_radps: F64, cells=None) -> F64:
+def drag_torque(p: EngineParams, speed_radps: F64, cells: XCells | None = None) -> F64:
     """Closed-throttle (motoring) drag torque, ≤ 0 (``cells``: the speeds located, :func:`engine`)."""
     curve = p.closed_throttle_torque
     return (curve(speed_radps) if cells is None else curve.at(cells)) * p.torque_scale
 
 
-def braking_torque(p: EngineParams, speed_radps: F64, closed: NDArray[np.bool_], shaft_load_w) -> F64:
+def braking_torque(p: EngineParams, speed_radps: F64, closed: NDArray[np.bool_],
+                   shaft_load_w: Callable[[F64], FloatOrArray]) -> F64:
     """Engine braking at the gearbox input (N·m, ≤ 0 where the drag wins): with the clutch closed the
     engine absorbs its closed-throttle drag less the torque of the shaft loads it still drives
     (``shaft_load_w(speed_radps)``, W); 0 where the clutch is open."""
-    return engine_braking(drag_torque(p, speed_radps), shaft_load_w(np.where(closed, speed_radps, 1.0)), speed_radps,
-                          closed)
+    return arrays(engine_braking(drag_torque(p, speed_radps), shaft_load_w(np.where(closed, speed_radps, 1.0)),
+                                 speed_radps, closed))
 
 
 def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
-              cells=None) -> F64:
+              cells: XCells | None = None) -> F64:
     """Fuel rate in g/s at the operating points (no mode logic); ``scale``: the torque scale of
     those points where they are a subset of the engine's variants (default ``p.torque_scale``);
     ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
     s = p.torque_scale if scale is None else scale
     m = p.fuel_map
     t = torque_nm if np.ndim(s) == 0 and s == 1.0 else torque_nm / s  # (T/1 is T: skip the pass)
-    return scaled_fuel_rate(s, m(speed_radps, t) if cells is None else m.at_x(cells, t))
+    return arrays(scaled_fuel_rate(s, m(speed_radps, t) if cells is None else m.at_x(cells, t)))
 
 
 def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray[np.bool_], rate: F64,
-                       cells=None) -> F64:
+                       cells: XCells | None = None) -> F64:
     """Fuel with cut-off: none at the drag torque; between it and zero the cheaper of light firing
     (the map continued below its lowest torque) and sharing the interval between cut-off and firing
     at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``, so the fuel rate is continuous in ``T``."""
     drag = drag_torque(p, speed, cells)
-    rate, band = fuel_cut_off(rate, torque, drag, idling)
+    cut, in_band = fuel_cut_off(rate, torque, drag, idling)
+    rate, band = arrays(cut), masks(in_band)
     if band.any():  # (a few passes over every point: cheaper than gathering the band's points)
         m = p.fuel_map
         at_zero = m.at_x_along(m.locate_x(speed) if cells is None else cells, 0.0)  # ṁ(ω, 0): fuel_rate's terms
@@ -179,6 +195,6 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
     t_max = (p.max_torque(speed) if cells is None else p.max_torque.at(cells)) * p.torque_scale
     return EngineFlow(torque_nm=torque, speed_radps=speed, fuel_rate_gps=rate, fuel_power_w=fuel_power,
                       loss_w=fuel_power - torque * speed, max_torque_nm=t_max,
-                      over_torque=engine_over_torque(torque, t_max),
-                      over_speed=engine_over_speed(speed, p.max_speed_radps),
+                      over_torque=masks(engine_over_torque(torque, t_max)),
+                      over_speed=masks(engine_over_speed(speed, p.max_speed_radps)),
                       on=~off)

@@ -10,14 +10,14 @@ gear before the run (:func:`prescribed`): the chain then evaluates that gear onl
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.cycle import Intervals
-from qsim.core.errors import CycleError, OptionError
-from qsim.kernels.compile import formula, select
+from qsim.core.errors import CycleError, OptionError, VehicleError
+from qsim.kernels.compile import BoolOrArray, FloatOrArray, FloatOrArrayT, arrays, formula, select
 
 if TYPE_CHECKING:
     from qsim.stages.clutch import ClutchFlow
@@ -25,17 +25,32 @@ if TYPE_CHECKING:
 F64 = NDArray[np.float64]
 
 
-def neutral(veh, iv: Intervals) -> NDArray[np.bool_]:
+class Gearing(Protocol):
+    """What the gear choice reads of a vehicle (:class:`qsim.core.vehicle.Vehicle`; a protocol, as
+    the vehicle module imports the stages)."""
+
+    @property
+    def shift(self) -> str: ...
+
+    @property
+    def gear_ratios(self) -> NDArray[Any]: ...
+
+    @property
+    def upshift_speeds_mps(self) -> NDArray[Any] | None: ...
+
+
+def neutral(veh: Gearing, iv: Intervals) -> NDArray[np.bool_]:
     """Intervals in neutral (only a cycle's gear column can ask for it)."""
     if veh.shift == "cycle" or (iv.gear is not None and veh.gear_ratios.size > 1):
         if iv.gear is None:
             raise OptionError("gearbox.shift = 'cycle' needs a gear column in the cycle",
                               fix="add a gear column to the cycle or choose another shift strategy")
-        return iv.gear == 0
+        in_neutral: NDArray[np.bool_] = iv.gear == 0
+        return in_neutral
     return np.zeros(iv.speed_mps.shape, dtype=bool)
 
 
-def prescribed(veh, iv: Intervals) -> NDArray[np.intp] | None:
+def prescribed(veh: Gearing, iv: Intervals) -> NDArray[np.intp] | None:
     """Index of the gear used per interval where it is known before the chain runs: the only gear,
     the cycle's gear column (neutral: first gear's ratio, clutch open) or the shift schedule; ``None``
     for ``min_fuel``, whose gear is chosen from the evaluated gears (:func:`choose`)."""
@@ -50,6 +65,9 @@ def prescribed(veh, iv: Intervals) -> NDArray[np.intp] | None:
                              fix=f"use gears 0…{n} in the cycle's gear column")
         return (np.maximum(g, 1) - 1).astype(np.intp)
     if veh.shift == "schedule":
+        if veh.upshift_speeds_mps is None:
+            raise VehicleError("gearbox.shift = 'schedule' needs upshift speeds",
+                               fix="give the gearbox's upshift speeds or choose another shift strategy")
         return np.searchsorted(veh.upshift_speeds_mps, iv.speed_mps, side="right").astype(np.intp)
     return None
 
@@ -61,21 +79,21 @@ TIE = 1e-12
 
 
 @formula
-def fuel_cost(fuel_rate_gps, engine_speed_radps):
+def fuel_cost(fuel_rate_gps: FloatOrArray, engine_speed_radps: FloatOrArray) -> FloatOrArray:
     """The cost ``min_fuel`` compares: the fuel rate, and of two gears of equal fuel (an idling or
     cut-off engine) the one of lower engine speed (1e-9 g/s per rad/s)."""
     return fuel_rate_gps + 1e-9 * engine_speed_radps
 
 
 @formula
-def penalised(cost, infeasible, span):
+def penalised(cost: FloatOrArray, infeasible: BoolOrArray, span: FloatOrArray) -> FloatOrArray:
     """A gear's cost for the choice: infeasible gears behind every feasible one (``span``: 1 + the
     largest |cost|)."""
     return select(infeasible, cost + 10.0 * span, cost)
 
 
 @formula
-def tie(least):
+def tie(least: FloatOrArrayT) -> FloatOrArray:
     """The largest cost that ties with the least one (:data:`TIE`)."""
     return least + TIE * (1.0 + abs(least))
 
@@ -87,8 +105,9 @@ def choose(cost: F64, infeasible: NDArray[np.bool_], shape: tuple[int, ...]) -> 
     c = np.broadcast_to(cost, shape)
     bad = np.broadcast_to(infeasible, shape)
     span = float(np.max(np.abs(c))) + 1.0
-    pen = penalised(c, bad, span)
-    return np.argmax(pen <= tie(pen.min(axis=0)), axis=0)
+    pen = arrays(penalised(c, bad, span))
+    index: NDArray[np.intp] = np.argmax(pen <= tie(pen.min(axis=0)), axis=0)
+    return index
 
 
 def stall(cl: ClutchFlow, shape: tuple[int, ...]) -> NDArray[np.bool_]:

@@ -52,6 +52,7 @@ import dataclasses
 import hashlib
 from collections import OrderedDict
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -173,7 +174,7 @@ def willans_above_curve(engine: EngineParams) -> EngineParams:
     return replace(engine, fuel_map=replace(fm, z=z))
 
 
-def _digest(obj, h) -> None:
+def _digest(obj: object, h: hashlib._Hash) -> None:
     """Feed everything ``obj`` is made of (dataclasses, arrays, scalars) into the hash ``h``."""
     if isinstance(obj, np.ndarray):
         h.update(str((obj.dtype, obj.shape)).encode())
@@ -193,7 +194,7 @@ _LINES: OrderedDict[bytes, OperatingLine] = OrderedDict()
 
 
 def cached_operating_line(engine: EngineParams, generator: MotorParams, speed_ratio: float,
-                          **options) -> OperatingLine:
+                          **options: Any) -> OperatingLine:
     """:func:`operating_line`, remembered by the content of its inputs (maps, envelopes, scalings,
     options): a design sweep that varies the chassis or the motor builds every variant's vehicle, and
     the genset line — the most expensive part of building a series hybrid — is then derived once."""
@@ -230,7 +231,7 @@ def operating_line(engine: EngineParams, generator: MotorParams, speed_ratio: fl
     if np.isfinite(generator.max_speed_radps):
         w_hi = min(w_hi, generator.max_speed_radps / r)
     if generator.max_torque is not None:  # a map envelope: stay on its speed axis
-        w_hi = min(w_hi, float(generator.min_torque.x[-1]) / r)
+        w_hi = min(w_hi, float(motor_stage.envelope(generator)[1].x[-1]) / r)
     if not w_hi > w_lo:
         raise EmptyEnvelope(f"engine speeds {engine.idle_speed_radps:g}…{engine.max_speed_radps:g} rad/s × speed "
                             f"ratio {r:g} lie outside the generator's speed range")

@@ -21,13 +21,24 @@ limit and the supply voltage: ``I ≤ I_max`` and ``K·ω + R·I ≤ V_supply``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.core.maps import Curve, Map2D
-from qsim.kernels.compile import formula, maximum, minimum, select
+from qsim.core.errors import VehicleError
+from qsim.core.maps import Curve, Map2D, XCells
+from qsim.kernels.compile import (
+    BoolOrArray,
+    FloatOrArray,
+    FloatOrArrayT,
+    arrays,
+    formula,
+    masks,
+    maximum,
+    minimum,
+    select,
+)
 
 F64 = NDArray[np.float64]
 
@@ -54,6 +65,8 @@ class MotorParams:
     max_current_a: float = np.inf
     supply_voltage_v: float = np.inf
     controller_efficiency: float = 1.0
+    #: the envelope curves share the loss map's speed axis (set by __post_init__; the kernels read it)
+    _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # a map machine whose envelope curves share the loss map's speed axis (the bundled ones do):
@@ -78,14 +91,31 @@ class MotorFlow:
     over_speed: NDArray[np.bool_]
 
 
-def locate(p: MotorParams, speed_radps: F64):
+def locate(p: MotorParams, speed_radps: F64) -> XCells | None:
     """The speeds (≥ 0, as the chain's are) located on the loss map's speed axis, for
     :func:`torque_limits` and :func:`motor` at those speeds, when the envelope curves share the map's
     axis; otherwise ``None`` (each lookup then locates its own)."""
-    return p.loss_map.locate_x(speed_radps) if p._shared_speed_axis else None
+    if not p._shared_speed_axis or p.loss_map is None:  # (a shared axis implies a loss map)
+        return None
+    return p.loss_map.locate_x(speed_radps)
 
 
-def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F64]:
+def envelope(p: MotorParams) -> tuple[Curve, Curve]:
+    """The motoring and generating envelope curves of a ``map`` or ``loss_model`` machine."""
+    if p.max_torque is None or p.min_torque is None:
+        raise VehicleError(f"a {p.model!r} motor needs its max_torque and min_torque curves",
+                           fix="give the motor's torque envelope")
+    return p.max_torque, p.min_torque
+
+
+def _loss_map(p: MotorParams) -> Map2D:
+    """The loss map of a ``map`` machine."""
+    if p.loss_map is None:
+        raise VehicleError("a 'map' motor needs its loss (efficiency) map", fix="give the motor's efficiency map")
+    return p.loss_map
+
+
+def torque_limits(p: MotorParams, speed_radps: F64, cells: XCells | None = None) -> tuple[F64, F64]:
     """Motoring and generating torque limits at the given speeds (power limits included);
     ``cells``: those speeds located (:func:`locate`)."""
     w = np.abs(speed_radps)
@@ -95,21 +125,25 @@ def torque_limits(p: MotorParams, speed_radps: F64, cells=None) -> tuple[F64, F6
         i_max = np.minimum(p.max_current_a, np.maximum(i_volt, 0.0))
         t_max = k * (i_max - p.no_load_current_a)
         t_min = -k * p.max_current_a * np.ones_like(w)
-    elif cells is not None:
-        t_max = p.max_torque.at(cells) * p.torque_scale
-        t_min = p.min_torque.at(cells) * p.torque_scale
     else:
-        t_max = p.max_torque(w) * p.torque_scale
-        t_min = p.min_torque(w) * p.torque_scale
+        max_torque, min_torque = envelope(p)
+        if cells is not None:
+            t_max = max_torque.at(cells) * p.torque_scale
+            t_min = min_torque.at(cells) * p.torque_scale
+        else:
+            t_max = max_torque(w) * p.torque_scale
+            t_min = min_torque(w) * p.torque_scale
     unlimited = np.ndim(p.max_power_w) == 0 and np.ndim(p.max_regen_power_w) == 0 and \
         p.max_power_w == np.inf and p.max_regen_power_w == np.inf
     if unlimited:  # no power limits beyond the envelope curves: P/ω = ∞ changes nothing
         return t_max, t_min
-    return power_limited(t_max, t_min, w, p.max_power_w, p.max_regen_power_w)
+    t_max_limited, t_min_limited = power_limited(t_max, t_min, w, p.max_power_w, p.max_regen_power_w)
+    return arrays(t_max_limited), arrays(t_min_limited)
 
 
 @formula
-def power_limited(t_max, t_min, w_abs, p_max, p_regen):
+def power_limited(t_max: FloatOrArray, t_min: FloatOrArray, w_abs: FloatOrArray, p_max: FloatOrArray,
+                  p_regen: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]:
     """The envelope ``(T_max, T_min)`` at speed ``|ω|`` with the power limits ``T ≤ P_max/ω``,
     ``T ≥ −P_regen/ω`` (at standstill the envelope alone)."""
     turning = w_abs > 0.0
@@ -119,7 +153,8 @@ def power_limited(t_max, t_min, w_abs, p_max, p_regen):
 
 
 @formula
-def regen_torque_limit(min_torque_nm, speed_radps, max_regen_torque_nm, charge_power_w):
+def regen_torque_limit(min_torque_nm: FloatOrArray, speed_radps: FloatOrArray, max_regen_torque_nm: FloatOrArray,
+                       charge_power_w: FloatOrArray) -> FloatOrArray:
     """The most negative machine torque regeneration may use (N·m): the machine's own limit, the
     brake settings' ``max_regen_torque_nm`` and what the bus can absorb (``charge_power_w``: the
     battery's charge power plus the accessories' draw; machine losses neglected, which is conservative)."""
@@ -129,7 +164,8 @@ def regen_torque_limit(min_torque_nm, speed_radps, max_regen_torque_nm, charge_p
 
 
 @formula
-def map_loss(scale, loss, torque_nm, speed_radps):
+def map_loss(scale: FloatOrArray, loss: FloatOrArray, torque_nm: FloatOrArray,
+             speed_radps: FloatOrArray) -> FloatOrArray:
     """The scaled map loss ``s·P_loss(ω, T/s)`` (``loss``: the map at ``T/s``) of an active machine;
     a machine at rest with no torque is inactive (the map's (0, 0) point is interpolated from its
     neighbours, see efficiency_to_loss, and would otherwise dissipate power while parked)."""
@@ -141,36 +177,38 @@ TOL = 1e-9
 
 
 @formula
-def over_torque(torque_nm, t_max, t_min):
+def over_torque(torque_nm: FloatOrArray, t_max: FloatOrArray, t_min: FloatOrArray) -> BoolOrArray:
     """Whether the torque is outside the envelope ``[T_min, T_max]``."""
     return (torque_nm > t_max * (1 + TOL) + TOL) | (torque_nm < t_min * (1 + TOL) - TOL)
 
 
 @formula
-def over_power(mech_w, p_max, p_regen):
+def over_power(mech_w: FloatOrArray, p_max: FloatOrArray, p_regen: FloatOrArray) -> BoolOrArray:
     """Whether the shaft power exceeds the motoring or the generating power limit."""
     return (mech_w > p_max * (1 + TOL)) | (-mech_w > p_regen * (1 + TOL))
 
 
 @formula
-def over_speed(speed_radps, w_max):
+def over_speed(speed_radps: FloatOrArrayT, w_max: FloatOrArray) -> BoolOrArray:
     """Whether the speed exceeds the machine's maximum."""
     return abs(speed_radps) > w_max * (1 + TOL)
 
 
-def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> F64:
+def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells: XCells | None = None) -> F64:
     """Loss power of the machine (and its inverter) at the operating points (``cells``: the speeds
     located, :func:`locate`)."""
     if p.model == "map":
         s = p.torque_scale
         t = torque_nm / s
-        return map_loss(s, p.loss_map(speed_radps, t) if cells is None else p.loss_map.at_x(cells, t),
-                        torque_nm, speed_radps)
+        loss_map = _loss_map(p)
+        return arrays(map_loss(s, loss_map(speed_radps, t) if cells is None else loss_map.at_x(cells, t),
+                               torque_nm, speed_radps))
     if p.model == "loss_model":
         w = speed_radps
         active = (torque_nm != 0.0) | (w != 0.0)
-        return (p.k_copper_w_per_nm2 * torque_nm * torque_nm + p.k_iron_w_per_radps * np.abs(w)
-                + p.k_windage_w_per_radps3 * np.abs(w) ** 3 + np.where(active, p.constant_loss_w, 0.0))
+        loss: F64 = (p.k_copper_w_per_nm2 * torque_nm * torque_nm + p.k_iron_w_per_radps * np.abs(w)
+                     + p.k_windage_w_per_radps3 * np.abs(w) ** 3 + np.where(active, p.constant_loss_w, 0.0))
+        return loss
     if p.model == "dc":
         w = speed_radps
         current = torque_nm / p.k_nm_per_a + p.no_load_current_a * np.sign(w)
@@ -183,7 +221,7 @@ def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells=None) -> 
 
 
 def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
-          limits: tuple[F64, F64] | None = None, cells=None) -> MotorFlow:
+          limits: tuple[F64, F64] | None = None, cells: XCells | None = None) -> MotorFlow:
     """Electric power, loss and envelope checks at the demanded shaft torque and speed.
 
     ``limits`` are the torque limits at ``speed_radps`` if the caller has them already; ``cells``
@@ -196,20 +234,21 @@ def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
     none = np.zeros(np.shape(mech), dtype=bool)
     unlimited = _infinite(p.max_power_w) and _infinite(p.max_regen_power_w)
     return MotorFlow(
-        torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=mech, elec_power_w=elec,
+        torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=arrays(mech), elec_power_w=arrays(elec),
         loss_w=loss, max_torque_nm=t_max, min_torque_nm=t_min,
-        over_torque=over_torque(torque_nm, t_max, t_min),
-        over_power=none if unlimited else over_power(mech, p.max_power_w, p.max_regen_power_w),
-        over_speed=none if _infinite(p.max_speed_radps) else over_speed(speed_radps, p.max_speed_radps),
+        over_torque=masks(over_torque(torque_nm, t_max, t_min)),
+        over_power=none if unlimited else masks(over_power(mech, p.max_power_w, p.max_regen_power_w)),
+        over_speed=none if _infinite(p.max_speed_radps) else masks(over_speed(speed_radps, p.max_speed_radps)),
     )
 
 
-def _infinite(limit) -> bool:
+def _infinite(limit: float | F64) -> bool:
     return np.ndim(limit) == 0 and limit == np.inf
 
 
 @formula
-def electric_power(torque_nm, speed_radps, loss_w):
+def electric_power(torque_nm: FloatOrArray, speed_radps: FloatOrArray,
+                   loss_w: FloatOrArray) -> tuple[FloatOrArray, FloatOrArray]:
     """(shaft power ``T·ω``, electric power ``T·ω + P_loss``), W."""
     mech = torque_nm * speed_radps
     return mech, mech + loss_w
