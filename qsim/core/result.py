@@ -50,7 +50,7 @@ class Result:
             "cycle_sha256": self.prescribed.sha256,
             "cycle_source": self.prescribed.source,
         }
-        out.update(single(columns(self.flows, self.audit, veh, self.cycle, 1), self.audit))
+        out.update(single(columns(self.flows, self.audit, veh, self.cycle, None), self.audit))
         out["trace_miss_mode"] = self.options.get("trace_miss", "flag")
         if self.follow is not None:
             out.update(self.follow)

@@ -37,8 +37,23 @@ EXTRA = ("cs_factor", "fuel_cs_corrected_j", "fuel_cs_corrected_l_per_100km")
 _NULLABLE = ("soc_start", "soc_end", "trace_miss_worst_time_s")
 
 
-def col(x: Any, n: int, dtype: DTypeLike = float) -> Column:
-    """A per-variant column of length ``n`` from a scalar or an ``(n,)``, ``(n, 1)`` or ``(1,)`` value."""
+_NUMBERS = (float, int, np.float64)
+
+
+def _fill(n: int | None, value: float) -> Any:
+    """``np.full(n, value)``; ``n`` None (one run): the number itself."""
+    if n is None:
+        return value
+    return np.array((value,)) if n == 1 else np.full(n, value)
+
+
+def col(x: Any, n: int | None, dtype: DTypeLike = float) -> Any:
+    """A per-variant column of length ``n`` from a scalar or an ``(n,)``, ``(n, 1)`` or ``(1,)`` value;
+    ``n`` None (one run): the value as a Python float."""
+    if dtype is float and type(x) in _NUMBERS:  # (one number: the common case, made cheaply)
+        return _fill(n, float(x))
+    if n is None:
+        return float(np.asarray(x, dtype=dtype).reshape(()))
     a = np.asarray(x, dtype=dtype)
     if a.size == n:
         return a.reshape(n).copy()
@@ -47,7 +62,7 @@ def col(x: Any, n: int, dtype: DTypeLike = float) -> Column:
     raise ValueError(f"expected {n} values per variant, got shape {a.shape}")
 
 
-def columns(flows: Flows, au: Audit, vehicle: Vehicle, cycle: Cycle, n: int) -> dict[str, Column]:
+def columns(flows: Flows, au: Audit, vehicle: Vehicle, cycle: Cycle, n: int | None) -> dict[str, Any]:
     """Per-variant totals of a run over ``cycle`` (the evaluated trace), keyed as in
     :meth:`qsim.core.result.Result.summary`.
 
@@ -55,30 +70,42 @@ def columns(flows: Flows, au: Audit, vehicle: Vehicle, cycle: Cycle, n: int) -> 
     ``loss_groups_j[g]`` ``loss_group_<g>_j`` and ``sources_j[k]`` ``source_<k>_j`` (lines the
     powertrain does not have are NaN); ``trace_miss_limit`` is the most frequent limiting
     component of the missed intervals (``None`` where the trace is met); :data:`EXTRA` come from
-    the powertrain's declaration. Every column has length ``n``.
+    the powertrain's declaration. Every column has length ``n``; ``n`` None: one run's totals as
+    Python numbers (what :func:`single` presents), computed by the same code, without :data:`EXTRA`.
     """
     dt = flows.intervals.dt_s
 
-    def tot(power: Any) -> Column:  # (integrated as it is: broadcasting first would round differently)
+    def tot(power: Any) -> Any:  # (integrated as it is: broadcasting first would round differently)
         return col(integrate(power, dt), n)
 
     part: dict[str, Any] = {"fuel_g": tot(flows.engine.fuel_rate_gps) if flows.engine is not None else None}
     pt = registry.of(vehicle)
-    part["extra"] = pt.columns(vehicle, flows, n) if pt.columns is not None else {}
+    part["extra"] = pt.columns(vehicle, flows, n) if pt.columns is not None and n is not None else {}
     if flows.battery is not None:
         b = flows.battery
         part.update(battery_j=tot(b.chemical_power_w), battery_terminal_j=tot(b.terminal_power_w),
                     soc_start=col(b.soc_start, n), soc_end=col(np.asarray(b.soc)[..., -1], n))
-    part["regen_j"] = tot(np.maximum(-flows.motor.mech_power_w, 0.0)) if flows.motor is not None else np.zeros(n)
+    part["regen_j"] = tot(np.maximum(-flows.motor.mech_power_w, 0.0)) if flows.motor is not None else _fill(n, 0.0)
     part["traction_j"] = tot(np.maximum(flows.wheel.power_w, 0.0))
     part["trace_miss"] = trace_miss(flows, n)
     return assemble(part, au, vehicle, cycle, n)
 
 
-def trace_miss(flows: Flows, n: int) -> dict[str, Column]:
+def trace_miss(flows: Flows, n: int | None) -> dict[str, Any]:
     """The trace-miss columns of :func:`columns` (see there)."""
     iv = flows.intervals
     lim = flows.limits
+    if n is None:  # one run: the same figures along its one time axis
+        if not lim.missed.any():
+            return trace_met(None)
+        worst = int(np.argmax(lim.shortfall_w))
+        limiting = lim.limiting  # (a property: computed once here)
+        tally = [int(np.count_nonzero(limiting == i)) for i in range(len(lim.names))]
+        return {"trace_miss_s": float(integrate(lim.missed, iv.dt_s)),
+                "trace_miss_intervals": int(np.count_nonzero(lim.missed)),
+                "trace_miss_worst_shortfall_w": float(lim.shortfall_w[worst]),
+                "trace_miss_worst_time_s": float(iv.time_s[worst]),
+                "trace_miss_limit": lim.names[int(np.argmax(tally))]}
     missed = np.broadcast_to(lim.missed, (n, iv.n))
     any_miss = missed.any(axis=-1)
     if not any_miss.any():
@@ -99,24 +126,27 @@ def trace_miss(flows: Flows, n: int) -> dict[str, Column]:
     return out
 
 
-def trace_met(n: int) -> dict[str, Column]:
-    """The trace-miss columns of ``n`` variants that meet the trace."""
+def trace_met(n: int | None) -> dict[str, Any]:
+    """The trace-miss columns of ``n`` variants that meet the trace (``n`` None: one run's figures)."""
+    if n is None:
+        return {"trace_miss_s": 0.0, "trace_miss_intervals": 0, "trace_miss_worst_shortfall_w": 0.0,
+                "trace_miss_worst_time_s": math.nan, "trace_miss_limit": None}
     return {"trace_miss_s": np.zeros(n), "trace_miss_intervals": np.zeros(n, dtype=np.int64),
             "trace_miss_worst_shortfall_w": np.zeros(n), "trace_miss_worst_time_s": np.full(n, np.nan),
             "trace_miss_limit": np.full(n, None, dtype=object)}
 
 
-def assemble(part: dict[str, Any], au: Audit, vehicle: Vehicle, cycle: Cycle, n: int) -> dict[str, Column]:
+def assemble(part: dict[str, Any], au: Audit, vehicle: Vehicle, cycle: Cycle, n: int | None) -> dict[str, Any]:
     """The columns of :func:`columns` from the audit and the flows' totals ``part``: fuel mass (or
     None), ``extra`` (any of :data:`EXTRA`), battery totals where there is a battery, regeneration,
     traction and the trace-miss columns."""
     e = au.energy_j
     km = cycle.distance_m / 1000.0
-    nan = np.full(n, np.nan)
-    zero = np.zeros(n)
-    out: dict[str, Column] = {
-        "duration_s": np.full(n, cycle.duration_s),
-        "distance_m": np.full(n, cycle.distance_m),
+    nan = _fill(n, np.nan)
+    zero = _fill(n, 0.0)
+    out: dict[str, Any] = {
+        "duration_s": _fill(n, cycle.duration_s),
+        "distance_m": _fill(n, cycle.distance_m),
         "test_mass_kg": col(vehicle.road.mass_kg, n),
     }
     fuel_j = col(e["fuel"], n) if "fuel" in e else zero
@@ -140,23 +170,28 @@ def assemble(part: dict[str, Any], au: Audit, vehicle: Vehicle, cycle: Cycle, n:
     out["throughput_j"] = col(au.throughput_j, n)
     out.update(part["trace_miss"])
     losses = {k: col(e[k], n) for k in SINKS if k in e}
-    for k in SINKS:
-        out[f"loss_{k}_j"] = losses.get(k, nan)
-    for g, ks in GROUPS.items():
-        out[f"loss_group_{g}_j"] = sum((losses[k] for k in ks if k in losses), zero)
-    for k in SOURCES:
-        out[f"source_{k}_j"] = col(e[k], n) if k in e else nan
+    for k, key in _LOSS_KEYS:
+        out[key] = losses.get(k, nan)
+    for g, ks, key in _GROUP_KEYS:
+        out[key] = sum((losses[k] for k in ks if k in losses), zero)
+    for k, key in _SOURCE_KEYS:
+        out[key] = col(e[k], n) if k in e else nan
     return out
 
 
-def single(cols: dict[str, Column], au: Audit) -> dict[str, Any]:
+_LOSS_KEYS = tuple((k, f"loss_{k}_j") for k in SINKS)
+_GROUP_KEYS = tuple((g, ks, f"loss_group_{g}_j") for g, ks in GROUPS.items())
+_SOURCE_KEYS = tuple((k, f"source_{k}_j") for k in SOURCES)
+
+
+def single(cols: dict[str, Any], au: Audit) -> dict[str, Any]:
     """The totals of one run (:meth:`qsim.core.result.Result.summary`, in its order) from its
-    columns (``n = 1``): Python scalars, None where a single run has no value, and the loss lines,
+    columns (``n`` None): Python scalars, None where a single run has no value, and the loss lines,
     groups and sources nested, holding the lines the run's audit has."""
     e = au.energy_j
 
     def one(k: str) -> Any:
-        v = cols[k][0]
+        v = cols[k]
         if k == "trace_miss_intervals":
             return int(v)
         if k == "trace_miss_limit":
@@ -165,9 +200,9 @@ def single(cols: dict[str, Column], au: Audit) -> dict[str, Any]:
         return None if k in _NULLABLE and math.isnan(x) else x
 
     out = {k: one(k) for k in TOTALS[:TOTALS.index("balance_residual_j")]}
-    out["losses_j"] = {k: float(cols[f"loss_{k}_j"][0]) for k in SINKS if k in e}
-    out["loss_groups_j"] = {g: float(cols[f"loss_group_{g}_j"][0]) for g in GROUPS}  # (0 for a group it lacks)
-    out["sources_j"] = {k: float(cols[f"source_{k}_j"][0]) for k in SOURCES if k in e}
+    out["losses_j"] = {k: float(cols[key]) for k, key in _LOSS_KEYS if k in e}
+    out["loss_groups_j"] = {g: float(cols[key]) for g, _, key in _GROUP_KEYS}  # (0 for a group it lacks)
+    out["sources_j"] = {k: float(cols[key]) for k, key in _SOURCE_KEYS if k in e}
     out.update({k: one(k) for k in TOTALS[TOTALS.index("balance_residual_j"):]})
     out["trace_miss_limit"] = one("trace_miss_limit")
     return out

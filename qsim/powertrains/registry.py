@@ -30,6 +30,7 @@ Intervals = Any
 # name -> module under qsim.powertrains (loaded lazily)
 MODULES = {"bev": "bev", "conventional": "conventional", "series_hev": "series_hev"}
 NAMES = tuple(MODULES)
+_LOADED: dict[str, Powertrain] = {}  # the declarations loaded so far (every run asks for one)
 # the vehicle file's sections that depend on the powertrain (the others every vehicle has or may have)
 SECTIONS = ("gearbox", "motor", "engine", "battery", "power_net", "generator", "genset", "control")
 
@@ -65,12 +66,16 @@ class Powertrain:
 
 def get(name: str) -> Powertrain:
     """The declaration of powertrain ``name`` (its module is imported on first use)."""
+    got = _LOADED.get(name)
+    if got is not None:
+        return got
     module = MODULES.get(name)
     if module is None:
         hint = did_you_mean(name, NAMES)
         raise OptionError(f"unknown powertrain {name!r}" + (f"; {hint}" if hint else ""),
                           fix=f"use one of {', '.join(NAMES)}")
     pt: Powertrain = importlib.import_module(f"{__package__}.{module}").POWERTRAIN
+    _LOADED[name] = pt
     return pt
 
 

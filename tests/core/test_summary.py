@@ -1,7 +1,8 @@
 """qsim.core.summary: one builder for a single run's totals and a sweep's columns.
 
-A single run's summary is its columns with ``n = 1``, so the comparisons here are exact (``==``):
-the same numbers, not the same numbers to round-off.
+A single run's summary is the builder run on Python numbers (``n`` None) and a sweep's columns the
+same code on ``(n,)`` arrays; the comparisons here are exact (``==``): a single run's summary equals
+its columns with ``n = 1``, not just to round-off.
 """
 
 from __future__ import annotations
@@ -49,9 +50,9 @@ def test_none_where_a_single_run_has_no_value():
 
 def test_single_maps_nan_to_none_only_for_the_optional_totals():
     r = qsim.simulate("compact_bev", "udds")
-    cols = _columns(r)
-    cols["soc_end"] = np.array([np.nan])
-    cols["fuel_j"] = np.array([np.nan])
+    cols = columns(r.flows, r.audit, r.vehicle, r.cycle, None)
+    cols["soc_end"] = math.nan
+    cols["fuel_j"] = math.nan
     s = single(cols, r.audit)
     assert s["soc_end"] is None and math.isnan(s["fuel_j"])
 
