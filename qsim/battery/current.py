@@ -1,4 +1,5 @@
-"""The Rint current: the one definition, for the array solvers, the strategies and the compiled kernel.
+"""The Rint current and the pack's energy lines: one definition, for the array solvers, the
+strategies and the compiled kernels.
 
 A source of open-circuit voltage ``E`` behind a resistance ``R`` delivers the terminal power
 ``P = E·I − R·I²`` at the current that solves ``R·I² − E·I + P = 0``; the root nearest zero is
@@ -13,7 +14,8 @@ exact to round-off for every ``P`` up to the pack's maximum ``E²/4R``.
 arithmetic), so it takes scalars and arrays alike and numba compiles this same function for the
 step-by-step solver (:mod:`qsim.kernels.rint`; :mod:`qsim.kernels.compile`). What a caller does beyond ``E²/4R`` differs (the
 current of maximum power, a penalty, a flag) and stays with the caller, decided on the returned
-discriminant.
+discriminant. :func:`rint_lines` and :func:`rint_unserved` are the energy lines of an interval once
+its current is solved, for :func:`qsim.battery.rint.rint` and the compiled BEV totals pass alike.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.kernels.compile import formula
+from qsim.kernels.compile import BoolOrArray, FloatOrArray, formula, select
 
 F64 = NDArray[np.float64]
 
@@ -37,3 +39,24 @@ def rint_current_a(e_v: F64, r_ohm: F64 | float, power_w: F64) -> tuple[F64, F64
     """
     disc = e_v * e_v - r_ohm * (4.0 * power_w)  # (4P first: one array pass less where R is per element)
     return 2.0 * power_w / (e_v + np.sqrt(np.maximum(disc, 0.0))), disc
+
+
+@formula
+def rint_lines(ocv_v: FloatOrArray, r_ohm: FloatOrArray, current_a: FloatOrArray, dt_s: FloatOrArray,
+               eff: FloatOrArray, charging: BoolOrArray, eta_c: FloatOrArray) -> tuple[FloatOrArray, ...]:
+    """An interval's powers from its OCV, resistance and current (W; ``eff`` the Coulombic
+    efficiency applied, ``η_c`` while charging, else 1): ``(chemical OCV·I, internal I²R, terminal
+    OCV·I − I²R, Coulombic OCV·(η_c − 1)·I while charging, stored OCV·ΔQ/Δt, terminal voltage
+    OCV − R·I)``."""
+    dq = eff * current_a * dt_s
+    chem = ocv_v * current_a
+    internal = current_a * current_a * r_ohm
+    terminal = chem - internal
+    coulombic = select(charging, ocv_v * (eta_c - 1.0) * current_a, 0.0)  # = ocv·(1 − η)·(−I), bit for bit
+    return chem, internal, terminal, coulombic, ocv_v * dq / dt_s, ocv_v - r_ohm * current_a
+
+
+@formula
+def rint_unserved(power_w: FloatOrArray, terminal_w: FloatOrArray, infeasible: BoolOrArray) -> FloatOrArray:
+    """The demanded terminal power the pack could not deliver (W): the rest where it is infeasible."""
+    return select(infeasible, power_w - terminal_w, 0.0)

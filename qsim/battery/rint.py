@@ -45,9 +45,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.battery.current import rint_current_a
+from qsim.battery.current import rint_current_a, rint_lines, rint_unserved
 from qsim.core.feasibility import exceeds
 from qsim.kernels import choice as kernels
+from qsim.kernels.compile import arrays
 
 F64 = NDArray[np.float64]
 #: Passes the array solver may take. A car pack converges in 5–6; a pack small for its demand
@@ -217,19 +218,15 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
     if path is None:
         path = _soc_path(p, power_w, dt_s, soc0, charging, eff, tol, max_iter)
     ocv, r, current, soc_end, infeasible = path
-    dq = eff * current * dt_s
-    chem = ocv * current
-    internal = current * current * r
-    terminal = chem - internal
-    coulombic = np.where(charging, ocv * (eta_c - 1.0) * current, 0.0)  # = ocv·(1 − η)·(−I), bit for bit
-    stored = ocv * dq / dt_s
-    v_term = ocv - r * current
+    chem, internal, terminal, coulombic, stored, v_term = (
+        arrays(x) for x in rint_lines(ocv, r, current, dt_s, eff, charging, eta_c))
     ns = p.cells_series
     return BatteryFlow(
         terminal_power_w=terminal, current_a=current, ocv_v=ocv, terminal_voltage_v=v_term,
         resistance_ohm=r, soc=soc_end, soc_start=np.asarray(soc0), chemical_power_w=chem,
         internal_loss_w=internal, coulombic_loss_w=coulombic, stored_power_w=stored,
-        unserved_w=np.where(infeasible, power_w - terminal, 0.0) if infeasible.any() else np.zeros(terminal.shape),
+        unserved_w=(arrays(rint_unserved(power_w, terminal, infeasible)) if infeasible.any()
+                    else np.zeros(terminal.shape)),
         over_power=infeasible | (power_w > p.max_discharge_power_w) | (power_w < -p.max_charge_power_w),
         over_current=exceeds(current, p.max_current_a, magnitude=True),
         soc_out_of_window=(soc_end < p.soc_min - 1e-12) | (soc_end > p.soc_max + 1e-12),

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from qsim.battery.current import rint_lines, rint_unserved
 from qsim.core.feasibility import battery_misses
 from qsim.core.maps import bilinear, curve_at, held, locate_cell
 from qsim.kernels.compile import formula, kernel
@@ -234,14 +235,8 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             d = dt[0, k]
             charging = power < 0.0
             eff = eta_c if charging else 1.0
-            dq = eff * cur * d
-            chem = ocv * cur
-            internal = cur * cur * r
-            terminal = chem - internal
-            coulombic = ocv * (eta_c - 1.0) * cur if charging else 0.0
-            stored = ocv * dq / d
-            v_term = ocv - r * cur
-            unserved = power - terminal if bad else 0.0
+            chem, internal, terminal, coulombic, stored, v_term = rint_lines(ocv, r, cur, d, eff, charging, eta_c)
+            unserved = rint_unserved(power, terminal, bad)
             if driving[k] and not missed:
                 # (the pack's flags as qsim.battery.rint.rint sets them)
                 b_power, b_current, b_voltage, b_soc = battery_misses(
