@@ -109,3 +109,16 @@ def test_arrays_and_scalars_give_the_same_numbers():
         for j in (0, 20, 33, 40):
             c, d = rint_current_a(float(e[i, 0]), float(r[i, 0]), float(p[j]))
             assert c == cur[i, j] and d == disc[i, j]
+
+
+def test_the_energy_lines_of_one_interval_by_hand():
+    from qsim.battery.current import rint_lines, rint_unserved
+
+    # 400 V behind 0.1 Ω, 25 A for 1 s: 10 kW chemical, 62.5 W I²R, 9 937.5 W at the terminals
+    assert rint_lines(400.0, 0.1, 25.0, 1.0, 1.0, False, 0.98) == (10e3, 62.5, 9937.5, 0.0, 10e3, 397.5)
+    # charging at 25 A with η_c = 0.98: 2 % of the charge is lost (200 W), 9.8 kW stored
+    chem, internal, terminal, coulombic, stored, v = rint_lines(400.0, 0.1, -25.0, 1.0, 0.98, True, 0.98)
+    assert (chem, internal, terminal, v) == (-10e3, 62.5, -10062.5, 402.5)
+    assert abs(coulombic - 200.0) < 1e-9 and abs(stored + 9800.0) < 1e-9
+    assert chem == pytest.approx(stored - coulombic)  # charging: OCV·I = stored − the Coulombic loss
+    assert rint_unserved(60e3, 40e3, True) == 20e3 and rint_unserved(60e3, 40e3, False) == 0.0
