@@ -37,8 +37,15 @@ def rint_current_a(e_v: F64, r_ohm: F64 | float, power_w: F64) -> tuple[F64, F64
     A negative discriminant means no current delivers ``P``; the current returned there is
     ``2P/E`` (the root at a zero discriminant continued), which callers replace or penalise.
     """
-    disc = e_v * e_v - r_ohm * (4.0 * power_w)  # (4P first: one array pass less where R is per element)
-    return 2.0 * power_w / (e_v + np.sqrt(np.maximum(disc, 0.0))), disc
+    # (4P first: one array pass less where R is per element)
+    return rint_current_from(e_v, r_ohm, 2.0 * power_w, 4.0 * power_w)
+
+
+@formula
+def rint_current_from(e_v: F64, r_ohm: F64 | float, two_p_w: F64, four_p_w: F64) -> tuple[F64, F64]:
+    """:func:`rint_current_a` from ``2P`` and ``4P`` (an iteration over one power computes them once)."""
+    disc = e_v * e_v - r_ohm * four_p_w
+    return two_p_w / (e_v + np.sqrt(np.maximum(disc, 0.0))), disc
 
 
 @formula

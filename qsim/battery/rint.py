@@ -45,8 +45,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from qsim.battery.current import rint_current_a, rint_lines, rint_unserved
+from qsim.battery.current import rint_current_a, rint_current_from, rint_lines, rint_unserved
 from qsim.core.feasibility import exceeds
+from qsim.core.shapes import ndim_of, size_of
 from qsim.kernels import choice as kernels
 from qsim.kernels.compile import arrays
 
@@ -281,7 +282,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start: F64, chargin
     scalings that are the same for every row are folded into the tables once."""
     q = p.capacity_c
     soc_x, x_r = p.cell.soc, p._r_table[0]
-    per_row = np.ndim(p.cells_series) or np.ndim(p.cells_parallel)  # pack size varies by variant
+    per_row = ndim_of(p.cells_series) or ndim_of(p.cells_parallel)  # pack size varies by variant
     if per_row:
         ocv_tab, r_tab = p.cell.ocv_v, p._r_table[1]
         ns, kr = p.cells_series, np.divide(p.cells_series, p.cells_parallel)
@@ -289,6 +290,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start: F64, chargin
         ocv_tab, r_tab = p._pack_tables
     shift = np.where(charging, 2.0, 0.0)  # the charge branch of the resistance table sits at SOC + 2
     c = eff * dt_s / q  # SOC change per ampere over each interval
+    two_p, four_p = 2.0 * power_w, 4.0 * power_w  # (rint_current_a's, once for every pass)
     soc_mid: F64 | None = None  # the first pass: every interval at its row's start SOC
     current: F64 | None = None
     moved: F64 | None = None  # the largest change of each row in the previous pass
@@ -296,7 +298,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start: F64, chargin
     finished: NDArray[np.bool_] | None = None
     kept: list[NDArray[Any]] = []
     for _ in range(max_iter):
-        if soc_mid is None and max_iter > 1 and np.size(soc_start) < power_w.size:
+        if soc_mid is None and max_iter > 1 and size_of(soc_start) < power_w.size:
             # the tables looked up once per row (the same values the lookup of that constant
             # trajectory gives)
             ocv = np.interp(soc_start, soc_x, ocv_tab)
@@ -309,7 +311,7 @@ def _fixed_point(p: RintParams, power_w: F64, dt_s: F64, soc_start: F64, chargin
         if per_row:
             ocv = ns * ocv
             r = kr * r
-        new, disc = rint_current_a(ocv, r, power_w)
+        new, disc = rint_current_from(ocv, r, two_p, four_p)
         dsoc = new * c
         soc_end = soc_start - np.add.accumulate(dsoc, axis=-1)  # (np.cumsum's numbers, without its wrapper)
         soc_mid = soc_end + 0.5 * dsoc

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.kernels.compile import BoolOrArray, FloatOrArray, formula
 
 if TYPE_CHECKING:  # (the flow types only)
@@ -72,8 +73,8 @@ class Limits:
 def exceeds(value: F64, limit: float | F64, magnitude: bool = False) -> NDArray[np.bool_]:
     """``value > limit`` (``|value| > limit`` with ``magnitude``) per element; a scalar limit of +∞
     (none set) is never exceeded, so the comparison passes are skipped."""
-    if np.ndim(limit) == 0 and limit == np.inf:
-        return np.zeros(np.shape(value), dtype=bool)
+    if ndim_of(limit) == 0 and limit == np.inf:
+        return np.zeros(shape_of(value), dtype=bool)
     over: NDArray[np.bool_] = (np.abs(value) if magnitude else value) > limit
     return over
 
@@ -81,8 +82,8 @@ def exceeds(value: F64, limit: float | F64, magnitude: bool = False) -> NDArray[
 def _stacked(*masks: BoolOrArray) -> NDArray[np.bool_]:
     """The masks on a leading axis, broadcast to one shape (``np.array`` when they share it already:
     a fifth of the cost of ``np.stack(np.broadcast_arrays(...))``)."""
-    shape = np.shape(masks[0])
-    if all(np.shape(m) == shape for m in masks):
+    shape = shape_of(masks[0])
+    if all(shape_of(m) == shape for m in masks):
         return np.array(masks, dtype=bool)
     return np.stack(np.broadcast_arrays(*masks))
 
@@ -144,6 +145,6 @@ def limits_conventional(wh: WheelFlow, ef: EngineFlow, cl: ClutchFlow, stall: Ma
         np.where(wh.over_adhesion, _ratio(wh.adhesion_limit_n, wh.force_n), 1.0),
         np.where(ef.over_torque & driving, _ratio(ef.max_torque_nm, ef.torque_nm), 1.0),
         np.where(no_drive, 0.0, 1.0),
-        np.ones(np.shape(wh.torque_nm)),
+        np.ones(shape_of(wh.torque_nm)),
     ])
     return Limits(names=names, masks=masks, ratio=ratio, wheel_power_w=wh.power_w, missed=missed)

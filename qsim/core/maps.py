@@ -32,6 +32,7 @@ from qsim.kernels.compile import FloatOrArray, Numbers, formula, maximum, minimu
 F64 = NDArray[np.float64]
 #: an index or indices into an axis (the compiled loops: one ``int``)
 Index = int | NDArray[np.intp]
+Cells = NDArray[np.intp]  # (an alias: ``NDArray[np.intp]`` written in a call builds a new generic each time, ~7 µs)
 #: points located on a map's first axis (:meth:`Map2D.locate_x`): cells, fractions, fractions within [0, 1]
 XCells = tuple[NDArray[np.intp], F64, bool]
 POLICIES = ("clip", "extrapolate", "raise")
@@ -58,7 +59,7 @@ def _locate(axis: F64, q: F64, policy: str, name: str, source: str,
                            fix="extend the map or choose the 'clip' out-of-range policy")
     i, f = locate_cell(axis, step or 0.0, policy == "clip" or policy == "raise", q)
     # (``q`` is an array, so its cells and fractions are: the formula is element-wise)
-    return cast(NDArray[np.intp], i), cast(F64, f)
+    return cast(Cells, i), cast(F64, f)
 
 
 @formula

@@ -41,10 +41,15 @@ _NUMBERS = (float, int, np.float64)
 
 
 def _fill(n: int | None, value: float) -> Any:
-    """``np.full(n, value)``; ``n`` None (one run): the number itself."""
+    """``np.full(n, value)``; ``n`` None (one run): the number itself, a Python float."""
     if n is None:
-        return value
+        return float(value)
     return np.array((value,)) if n == 1 else np.full(n, value)
+
+
+def _number(x: Any) -> float:
+    """One run's total as a Python float (what :func:`col` gives for ``n`` None, in one call)."""
+    return float(x) if type(x) in _NUMBERS else float(np.asarray(x, dtype=float).reshape(()))
 
 
 def col(x: Any, n: int | None, dtype: DTypeLike = float) -> Any:
@@ -71,12 +76,13 @@ def columns(flows: Flows, au: Audit, vehicle: Vehicle, cycle: Cycle, n: int | No
     powertrain does not have are NaN); ``trace_miss_limit`` is the most frequent limiting
     component of the missed intervals (``None`` where the trace is met); :data:`EXTRA` come from
     the powertrain's declaration. Every column has length ``n``; ``n`` None: one run's totals as
-    Python numbers (what :func:`single` presents), computed by the same code, without :data:`EXTRA`.
+    Python numbers (what :func:`single` presents), computed by the same code, without :data:`EXTRA`
+    and without the loss lines the run does not have.
     """
     dt = flows.intervals.dt_s
 
     def tot(power: Any) -> Any:  # (integrated as it is: broadcasting first would round differently)
-        return col(integrate(power, dt), n)
+        return _number(integrate(power, dt)) if n is None else col(integrate(power, dt), n)
 
     part: dict[str, Any] = {"fuel_g": tot(flows.engine.fuel_rate_gps) if flows.engine is not None else None}
     pt = registry.of(vehicle)
@@ -141,21 +147,22 @@ def assemble(part: dict[str, Any], au: Audit, vehicle: Vehicle, cycle: Cycle, n:
     None), ``extra`` (any of :data:`EXTRA`), battery totals where there is a battery, regeneration,
     traction and the trace-miss columns."""
     e = au.energy_j
+    num: Any = _number if n is None else (lambda x: col(x, n))  # (one run: Python floats, one call each)
     km = cycle.distance_m / 1000.0
     nan = _fill(n, np.nan)
     zero = _fill(n, 0.0)
     out: dict[str, Any] = {
         "duration_s": _fill(n, cycle.duration_s),
         "distance_m": _fill(n, cycle.distance_m),
-        "test_mass_kg": col(vehicle.road.mass_kg, n),
+        "test_mass_kg": num(vehicle.road.mass_kg),
     }
-    fuel_j = col(e["fuel"], n) if "fuel" in e else zero
+    fuel_j = num(e["fuel"]) if "fuel" in e else zero
     fuel_g = fuel_l = co2_g = zero
     if part["fuel_g"] is not None:
         engine = required(vehicle, vehicle.engine, "engine")  # (it has an engine flow)
         fuel_g = part["fuel_g"]
-        fuel_l = fuel_g / 1000.0 / col(engine.density_kgpl, n)
-        co2_g = fuel_g * col(engine.co2_gpg, n)
+        fuel_l = fuel_g / 1000.0 / num(engine.density_kgpl)
+        co2_g = fuel_g * num(engine.co2_gpg)
     out.update(fuel_j=fuel_j, fuel_g=fuel_g, fuel_l=fuel_l,
                fuel_l_per_100km=fuel_l / km * 100.0 if km > 0 else zero,
                co2_g_per_km=co2_g / km if km > 0 else zero)
@@ -166,46 +173,49 @@ def assemble(part: dict[str, Any], au: Audit, vehicle: Vehicle, cycle: Cycle, n:
                soc_start=part.get("soc_start", nan), soc_end=part.get("soc_end", nan))
     out["regen_j"] = part["regen_j"]
     out["traction_j"] = part["traction_j"]
-    out["balance_residual_j"] = col(au.residual_j, n)
-    out["throughput_j"] = col(au.throughput_j, n)
+    out["balance_residual_j"] = num(au.residual_j)
+    out["throughput_j"] = num(au.throughput_j)
     out.update(part["trace_miss"])
-    losses = {k: col(e[k], n) for k in SINKS if k in e}
-    for k, key in _LOSS_KEYS:
-        out[key] = losses.get(k, nan)
+    losses = {k: num(e[k]) for k in SINKS if k in e}
+    if n is None:  # one run: only the lines it has (all that single() reads)
+        for k, x in losses.items():
+            out[_LOSS_KEY[k]] = x
+    else:
+        for k, key in _LOSS_KEYS:
+            out[key] = losses.get(k, nan)
     for g, ks, key in _GROUP_KEYS:
-        out[key] = sum((losses[k] for k in ks if k in losses), zero)
+        out[key] = sum([losses[k] for k in ks if k in losses], zero)
     for k, key in _SOURCE_KEYS:
-        out[key] = col(e[k], n) if k in e else nan
+        out[key] = num(e[k]) if k in e else nan
     return out
 
 
 _LOSS_KEYS = tuple((k, f"loss_{k}_j") for k in SINKS)
+_LOSS_KEY = dict(_LOSS_KEYS)
 _GROUP_KEYS = tuple((g, ks, f"loss_group_{g}_j") for g, ks in GROUPS.items())
 _SOURCE_KEYS = tuple((k, f"source_{k}_j") for k in SOURCES)
 
 
 def single(cols: dict[str, Any], au: Audit) -> dict[str, Any]:
     """The totals of one run (:meth:`qsim.core.result.Result.summary`, in its order) from its
-    columns (``n`` None): Python scalars, None where a single run has no value, and the loss lines,
-    groups and sources nested, holding the lines the run's audit has."""
+    columns (``n`` None: Python numbers already): None where a single run has no value, and the loss
+    lines, groups and sources nested, holding the lines the run's audit has."""
     e = au.energy_j
-
-    def one(k: str) -> Any:
-        v = cols[k]
-        if k == "trace_miss_intervals":
-            return int(v)
-        if k == "trace_miss_limit":
-            return v
-        x = float(v)
-        return None if k in _NULLABLE and math.isnan(x) else x
-
-    out = {k: one(k) for k in TOTALS[:TOTALS.index("balance_residual_j")]}
-    out["losses_j"] = {k: float(cols[key]) for k, key in _LOSS_KEYS if k in e}
-    out["loss_groups_j"] = {g: float(cols[key]) for g, _, key in _GROUP_KEYS}  # (0 for a group it lacks)
-    out["sources_j"] = {k: float(cols[key]) for k, key in _SOURCE_KEYS if k in e}
-    out.update({k: one(k) for k in TOTALS[TOTALS.index("balance_residual_j"):]})
-    out["trace_miss_limit"] = one("trace_miss_limit")
+    out = {k: cols[k] for k in _HEAD}
+    out["losses_j"] = {k: cols[key] for k, key in _LOSS_KEYS if k in e}
+    out["loss_groups_j"] = {g: cols[key] for g, _, key in _GROUP_KEYS}  # (0 for a group it lacks)
+    out["sources_j"] = {k: cols[key] for k, key in _SOURCE_KEYS if k in e}
+    for k in _TAIL:
+        out[k] = cols[k]
+    for k in _NULLABLE:
+        if out[k] != out[k]:  # (NaN)
+            out[k] = None
+    out["trace_miss_limit"] = cols["trace_miss_limit"]
     return out
+
+
+_HEAD = TOTALS[:TOTALS.index("balance_residual_j")]
+_TAIL = TOTALS[TOTALS.index("balance_residual_j"):]
 
 
 def column_names() -> list[str]:

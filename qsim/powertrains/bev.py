@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 from qsim.core.cycle import Intervals
 from qsim.core.feasibility import limits_bev
 from qsim.core.flows import Flows
+from qsim.core.shapes import size_of
 from qsim.core.vehicle import Vehicle
 from qsim.powertrains.common import battery_flow, electric_drive
 from qsim.powertrains.registry import Powertrain
@@ -34,7 +35,7 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     if hasattr(bat, "polarisation_power_w"):
         power["battery_polarisation"] = bat.polarisation_power_w
     power.update(aux_stage.audit_lines(aux))
-    if np.size(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
+    if size_of(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
         power["geared_inertia"] = rl.geared_inertia_power_w  # (qsim.stages.roadload; the kinetic line excludes them)
     return Flows(intervals=iv, road=rl, wheel=wh, brakes=br, final_drive=fd, gearbox=gb, gear=side.gear,
                  accessories=acc, limits=limits, power_w=power, motor=mf, battery=bat,

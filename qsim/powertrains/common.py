@@ -14,6 +14,7 @@ from qsim.battery.rint import BatteryFlow, SocPath, rint
 from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.select import take, with_fields
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels.compile import arrays
 from qsim.stages import accessories as acc_stage
@@ -55,7 +56,7 @@ def candidates(veh: Vehicle, iv: Intervals, axis: bool = True) -> GearParams:
     ``axis=False`` (one gear only): the same parameters without that axis, so the flows come out
     in the operating points' shape and no gear has to be picked.
     """
-    nd = np.ndim(iv.speed_mps) if axis else -1
+    nd = ndim_of(iv.speed_mps) if axis else -1
     # remembered on the vehicle (immutable) per layout: the same for every run of it
     memo: dict[int, GearParams] = veh.memo.setdefault("candidates", {})
     got = memo.get(nd)
@@ -64,7 +65,7 @@ def candidates(veh: Vehicle, iv: Intervals, axis: bool = True) -> GearParams:
         ratio = veh.gear_ratios.reshape(shape)
         road = replace(veh.road, rotating_mass_kg=np.reshape(veh.road.rotating_mass_kg, shape))
         eff = veh.gearbox.efficiency
-        gearbox = replace(veh.gearbox, efficiency=np.reshape(eff, shape)) if np.ndim(eff) else veh.gearbox
+        gearbox = replace(veh.gearbox, efficiency=np.reshape(eff, shape)) if ndim_of(eff) else veh.gearbox
         got = memo[nd] = (ratio, road, gearbox)
     return got
 
@@ -76,7 +77,7 @@ def in_gear(veh: Vehicle, gear_index: NDArray[np.intp]) -> GearParams:
     the candidate pass, so the same bits."""
     ratio = veh.gear_ratios[gear_index]
     rot = veh.road.rotating_mass_kg
-    road = with_fields(veh.road, rotating_mass_kg=np.asarray(rot)[gear_index]) if np.ndim(rot) else veh.road
+    road = with_fields(veh.road, rotating_mass_kg=np.asarray(rot)[gear_index]) if ndim_of(rot) else veh.road
     eff = np.asarray(veh.gearbox.efficiency)
     if eff.ndim and np.all(eff == eff.flat[0]):  # one efficiency for every gear: the same quotients
         gearbox = with_fields(veh.gearbox, efficiency=float(eff.flat[0]))
@@ -103,7 +104,7 @@ def road_and_wheel(veh: Vehicle, road: RoadLoadParams, iv: Intervals) -> tuple[R
 
 
 def full_shape(veh: Vehicle, *arrays: ArrayLike) -> tuple[int, ...]:
-    return np.broadcast_shapes((veh.gear_ratios.size,) + (1,) * (np.ndim(arrays[0]) - 1), *(np.shape(a) for a in arrays))
+    return np.broadcast_shapes((veh.gear_ratios.size,) + (1,) * (ndim_of(arrays[0]) - 1), *(shape_of(a) for a in arrays))
 
 
 @dataclass(frozen=True)
@@ -149,7 +150,7 @@ def electric_drive(veh: Vehicle, iv: Intervals) -> ElectricSide:
         rl, wh, br, fd, gb, mf = take((rl, wh, br, fd, gb, mf), idx, shape)
         gear = idx + 1
     else:
-        a, b = np.shape(mf.elec_power_w), np.shape(rl.total_force_n)
+        a, b = shape_of(mf.elec_power_w), shape_of(rl.total_force_n)
         gear = np.broadcast_to(known + 1, a if a == b else np.broadcast_shapes(a, b))
 
     acc = acc_stage.electric(veh.accessories, iv.speed_mps)

@@ -19,6 +19,7 @@ from qsim.core.cycle import Intervals
 from qsim.core.feasibility import limits_conventional
 from qsim.core.flows import Flows
 from qsim.core.select import take
+from qsim.core.shapes import shape_of
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
 from qsim.kernels.compile import arrays
@@ -97,8 +98,8 @@ def driveline(veh: Vehicle, iv: Intervals,
                                    infeasible=infeasible, shape=shape)
         rl, wh, br, fd, gb, cl, ef, acc, aux = take((rl, wh, br, fd, gb, cl, ef, acc, aux), idx, shape)
     else:
-        full = np.broadcast_shapes(np.shape(ef.fuel_rate_gps), np.shape(rl.total_force_n))
-        idx = known if np.shape(known) == full else np.broadcast_to(known, full)
+        full = np.broadcast_shapes(shape_of(ef.fuel_rate_gps), shape_of(rl.total_force_n))
+        idx = known if shape_of(known) == full else np.broadcast_to(known, full)
     stall = gearbox_stage.stalled(cl, idx)  # below idle in a gear other than first, in the gears kept
     _, aux_alternator_w = aux_stage.engine_fed(aux, veh.accessories.alternator_efficiency)
     friction, unserved = clutch_stage.open_driveline(cl.open, gb.input_torque_nm, gb.input_speed_radps,
@@ -125,9 +126,9 @@ def electric_loads(veh: Vehicle, pn: PowerNetParams, iv: Intervals, braking: NDA
                    engine_on: NDArray[np.bool_]) -> tuple[F64, AuxFlow | None]:
     """Every electric load on the LV bus (W) and the auxiliaries' flow (on also with the engine stopped)."""
     aux = aux_stage.evaluate(veh.auxiliaries, iv, braking)
-    el_acc = np.broadcast_to(np.asarray(veh.accessories.electrical_power_w, dtype=float), np.shape(iv.speed_mps))
+    el_acc = np.broadcast_to(np.asarray(veh.accessories.electrical_power_w, dtype=float), shape_of(iv.speed_mps))
     total = el_acc + aux_stage.bus_power(aux) + pn.loads_w
-    return np.broadcast_to(total, np.broadcast_shapes(np.shape(total), np.shape(engine_on))), aux
+    return np.broadcast_to(total, np.broadcast_shapes(shape_of(total), shape_of(engine_on))), aux
 
 
 def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
@@ -153,7 +154,7 @@ def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
     w1 = np.where(engine1.on, engine1.speed_radps, 0.0)
     loads, aux = electric_loads(veh, pn, iv, fl1.wheel.torque_nm < 0.0, engine_on)
     cap1 = max_electric_power(alt, w1)
-    budget = np.zeros(np.shape(cap1))
+    budget = np.zeros(shape_of(cap1))
     if pn.mode == "braking_charge":
         br = fl1.brakes
         wheel_w = br.drive_torque_nm * fl1.wheel.speed_radps  # transmitted braking (< 0)
@@ -174,12 +175,12 @@ def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
     fl, engine, _ = driveline(base, iv, shaft_for(sp))
     w = np.where(engine.on, engine.speed_radps, 0.0)
     p_el, alt_loss = alternator(alt, w, np.where(engine.on, sp, 0.0))
-    loads = np.broadcast_to(loads, np.shape(p_el))
+    loads = np.broadcast_to(loads, shape_of(p_el))
     bat = lv_battery(pn.battery, loads - p_el, iv.dt_s)
-    flow = PowerNetFlow(mode=pn.mode, loads_w=loads, lumped_loads_w=np.broadcast_to(pn.loads_w, np.shape(p_el)),
-                        set_point_w=np.broadcast_to(sp, np.shape(p_el)), alternator_electric_w=p_el,
+    flow = PowerNetFlow(mode=pn.mode, loads_w=loads, lumped_loads_w=np.broadcast_to(pn.loads_w, shape_of(p_el)),
+                        set_point_w=np.broadcast_to(sp, shape_of(p_el)), alternator_electric_w=p_el,
                         alternator_loss_w=alt_loss, alternator_shaft_w=p_el + alt_loss, battery=bat)
-    el_acc = np.broadcast_to(veh.accessories.electrical_power_w, np.shape(p_el))
+    el_acc = np.broadcast_to(veh.accessories.electrical_power_w, shape_of(p_el))
     power = dict(fl.power_w)
     power["accessories"] = power["accessories"] + el_acc
     power["alternator"] = power["alternator"] + alt_loss

@@ -38,6 +38,7 @@ from qsim.core.cycle import Intervals
 from qsim.core.errors import OptionError
 from qsim.core.feasibility import limits_bev
 from qsim.core.flows import Flows, HybridFlows
+from qsim.core.shapes import ndim_of, size_of
 from qsim.core.summary import EXTRA, col
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
@@ -74,7 +75,7 @@ def stacks(veh: Vehicle) -> bool:
 
 def bus_demand(veh: Vehicle, iv: Intervals) -> ElectricSide:
     """The wheel side of the series chain (as for a battery-electric car) and its bus demand."""
-    if np.ndim(iv.speed_mps) != 1 and not stacks(veh):
+    if ndim_of(iv.speed_mps) != 1 and not stacks(veh):
         raise OptionError("the series-hybrid chain evaluates one trace at a time: design variants (leading "
                           "parameter axes) need a rule strategy and the compiled solver (qsim.kernels.choice), and "
                           "--trace-miss follow is not supported for it",
@@ -132,13 +133,13 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     if hasattr(bat, "polarisation_power_w"):
         power["battery_polarisation"] = bat.polarisation_power_w
     power.update(aux_stage.audit_lines(aux))
-    if np.size(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
+    if size_of(veh.gear_ratios) > 1:  # rotating parts behind a gearbox of several gears: their own line
         power["geared_inertia"] = rl.geared_inertia_power_w  # (qsim.stages.roadload; the kinetic line excludes them)
     hybrid = HybridFlows(
         decision=dec, genset=gs, line=prob.genset.line,
         timeseries={"genset_power_w": gs.electric_power_w, "generator_torque_nm": gs.generator.torque_nm,
                     "generator_speed_radps": gs.generator.speed_radps, "bus_power_w": bus},
-        summary=hybrid_summary(veh, iv, prob, name, dec, gs, bat) if np.ndim(bus) == 1 else None)
+        summary=hybrid_summary(veh, iv, prob, name, dec, gs, bat) if ndim_of(bus) == 1 else None)
     return Flows(intervals=iv, road=rl, wheel=wh, brakes=side.brakes, final_drive=side.final_drive,
                  gearbox=side.gearbox, gear=side.gear, accessories=acc, limits=limits, power_w=power,
                  motor=mf, battery=bat, engine=gs.engine, generator=gs.generator, auxiliaries=aux, hybrid=hybrid)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.kernels.compile import FloatOrArray, arrays, formula
 
 F64 = NDArray[np.float64]
@@ -52,8 +53,8 @@ def engine_load(electrical_w: FloatOrArray, mechanical_w: FloatOrArray,
 def electric(p: AccessoryParams, like: F64) -> AccessoryFlow:
     """Bus-fed accessories (electric powertrains)."""
     value = bus_load(p.electrical_power_w, p.mechanical_power_w)
-    shape = np.shape(like)
-    if np.ndim(value) == 0 and len(shape) == 1:  # one run (np.full: a fraction of np.broadcast_to's fixed cost)
+    shape = shape_of(like)
+    if ndim_of(value) == 0 and len(shape) == 1:  # one run (np.full: a fraction of np.broadcast_to's fixed cost)
         load = np.full(shape, float(value))
     else:
         load = np.broadcast_to(np.asarray(value, dtype=float), shape)
@@ -67,4 +68,4 @@ def engine_driven(p: AccessoryParams, engine_on: NDArray[np.bool_]) -> Accessory
     mech = np.where(engine_on, p.mechanical_power_w, 0.0)
     load, alternator, shaft = engine_load(el, mech, p.alternator_efficiency)
     return AccessoryFlow(load_w=arrays(load), alternator_loss_w=arrays(alternator), shaft_power_w=arrays(shaft),
-                         bus_power_w=np.zeros(np.shape(engine_on)))
+                         bus_power_w=np.zeros(shape_of(engine_on)))

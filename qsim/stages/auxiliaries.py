@@ -75,6 +75,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.core.shapes import shape_of
+
 F64 = NDArray[np.float64]
 Mask = NDArray[np.bool_]
 
@@ -164,7 +166,7 @@ class AuxFlow:
     @property
     def total_w(self) -> F64:
         return sum((x for x in (self.hvac_w, self.lighting_w, self.steering_w, self.other_loads_w)
-                    if x is not None), np.zeros(np.shape(self.ambient_temp_c)))
+                    if x is not None), np.zeros(shape_of(self.ambient_temp_c)))
 
 
 # ------------------------------------------------------------------------------------ HVAC
@@ -197,7 +199,7 @@ def hvac(p: HvacParams, ambient_temp_c: F64) -> HvacFlow:
     if p.heating == "heat_pump":
         heating = q_heat / heat_pump_cop(p, t_amb)
     elif p.heating == "waste_heat":
-        heating = np.zeros(np.shape(q_heat))
+        heating = np.zeros(shape_of(q_heat))
     else:
         heating = q_heat / p.heater_efficiency
     cooling = q_cool / p.cooling_cop
@@ -221,7 +223,7 @@ def turn_signals(curvature_1pm: F64, speed_mps: F64, dt_s: F64, p: LightingParam
     the turn and during the ``lead_s`` seconds before it starts. Vectorised over leading axes (runs
     are labelled with a cumulative sum, summed with ``bincount``).
     """
-    shape = np.broadcast_shapes(np.shape(curvature_1pm), np.shape(speed_mps), np.shape(dt_s))
+    shape = np.broadcast_shapes(shape_of(curvature_1pm), shape_of(speed_mps), shape_of(dt_s))
     if not shape or shape[-1] == 0:
         return np.zeros(shape, dtype=bool), np.zeros(shape[:-1], dtype=np.int64)
     k, v, dt = (_rows(np.asarray(a, dtype=float), shape) for a in (curvature_1pm, speed_mps, dt_s))
@@ -269,7 +271,7 @@ def lighting(p: LightingParams, braking: Mask, speed_mps: F64, turn_signal: Mask
 def _rate(x: F64, time_s: F64) -> F64:
     """d x/d t along the last axis by central differences (one-sided at the ends; 0 for one point)."""
     x = np.asarray(x, dtype=float)
-    t = np.broadcast_to(np.asarray(time_s, dtype=float), np.broadcast_shapes(x.shape, np.shape(time_s)))
+    t = np.broadcast_to(np.asarray(time_s, dtype=float), np.broadcast_shapes(x.shape, shape_of(time_s)))
     x = np.broadcast_to(x, t.shape)
     if t.shape[-1] < 2:
         return np.zeros(t.shape)
@@ -302,14 +304,14 @@ def evaluate(p: AuxParams | None, iv: Any, braking: Mask) -> AuxFlow | None:
     """
     if p is None:
         return None
-    shape = np.broadcast_shapes(np.shape(iv.speed_mps), np.shape(braking))
+    shape = np.broadcast_shapes(shape_of(iv.speed_mps), shape_of(braking))
     extra = getattr(iv, "extra", {}) or {}
     default_t = p.hvac.ambient_temp_c if p.hvac is not None else 20.0
-    t_amb = np.broadcast_to(np.asarray(extra.get("ambient_temp_c", default_t), dtype=float), np.shape(iv.speed_mps))
+    t_amb = np.broadcast_to(np.asarray(extra.get("ambient_temp_c", default_t), dtype=float), shape_of(iv.speed_mps))
     kappa = np.asarray(extra.get("curvature_1pm", 0.0), dtype=float)
-    kappa = np.broadcast_to(kappa, np.broadcast_shapes(kappa.shape, np.shape(iv.speed_mps)))
+    kappa = np.broadcast_to(kappa, np.broadcast_shapes(kappa.shape, shape_of(iv.speed_mps)))
     hv = hvac(p.hvac, t_amb).power_w if p.hvac is not None else None
-    signal = np.zeros(np.shape(kappa), dtype=bool)
+    signal = np.zeros(shape_of(kappa), dtype=bool)
     li = None
     if p.lighting is not None:
         signal, _ = turn_signals(kappa, iv.speed_mps, iv.dt_s, p.lighting)
@@ -319,7 +321,7 @@ def evaluate(p: AuxParams | None, iv: Any, braking: Mask) -> AuxFlow | None:
         st = steering(p.steering, kappa, iv.speed_mps, iv.time_s - 0.5 * iv.dt_s)
     other = None
     if p.other_power_w is not None:
-        other = np.broadcast_to(np.asarray(p.other_power_w, dtype=float), np.shape(iv.speed_mps))
+        other = np.broadcast_to(np.asarray(p.other_power_w, dtype=float), shape_of(iv.speed_mps))
     return AuxFlow(hvac_w=hv, lighting_w=li, steering_w=st, other_loads_w=other, ambient_temp_c=t_amb,
                    turn_signal=signal)
 

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.maps import Map2D
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.kernels.compile import FloatOrArray, arrays, formula, select
 
 F64 = NDArray[np.float64]
@@ -42,13 +43,13 @@ class GearFlow:
 
 def _direct(p: GearStageParams, ratio: float | F64) -> bool:
     """A stage that passes torque and speed through unchanged: ratio 1, efficiency 1, no loss map."""
-    return (p.loss_map is None and np.ndim(ratio) == 0 and ratio == 1.0 and np.ndim(p.efficiency) == 0
+    return (p.loss_map is None and ndim_of(ratio) == 0 and ratio == 1.0 and ndim_of(p.efficiency) == 0
             and p.efficiency == 1.0)
 
 
 def _spinless(p: GearStageParams) -> bool:
     """A stage without spin loss (one scalar zero)."""
-    return np.ndim(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
+    return ndim_of(p.spin_loss_w) == 0 and p.spin_loss_w == 0.0
 
 
 @formula
@@ -95,7 +96,7 @@ def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed
         # a direct drive (a BEV without a gearbox): input = output, no loss — what the general
         # formulas below give too, bit for bit, without their eight array passes
         return GearFlow(input_torque_nm=torque_out_nm, input_speed_radps=speed_out_radps,
-                        loss_w=np.zeros(np.broadcast_shapes(np.shape(torque_out_nm), np.shape(speed_out_radps))))
+                        loss_w=np.zeros(np.broadcast_shapes(shape_of(torque_out_nm), shape_of(speed_out_radps))))
     with np.errstate(over="ignore"):  # (a subnormal speed: an infinite spin torque, its power stays P_spin)
         if p.loss_map is None:
             t_in, w_in, loss = constant_efficiency_stage(torque_out_nm, speed_out_radps, ratio, p.efficiency,

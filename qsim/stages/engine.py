@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.maps import Curve, Map2D, XCells
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.kernels.compile import (
     BoolOrArray,
     FloatOrArray,
@@ -152,7 +153,7 @@ def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | 
     ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
     s = p.torque_scale if scale is None else scale
     m = p.fuel_map
-    t = torque_nm if np.ndim(s) == 0 and s == 1.0 else torque_nm / s  # (T/1 is T: skip the pass)
+    t = torque_nm if ndim_of(s) == 0 and s == 1.0 else torque_nm / s  # (T/1 is T: skip the pass)
     return arrays(scaled_fuel_rate(s, m(speed_radps, t) if cells is None else m.at_x(cells, t)))
 
 
@@ -177,11 +178,11 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
            standstill: NDArray[np.bool_]) -> EngineFlow:
     """Fuel and loss for the demanded engine torque and speed in each mode (module docstring)."""
     if p.stop_at_standstill:
-        off = standstill & np.ones(np.shape(torque_nm), dtype=bool)
+        off = standstill & np.ones(shape_of(torque_nm), dtype=bool)
         torque = np.where(off, 0.0, torque_nm)
         speed = np.where(off, 0.0, speed_radps)
     else:  # (skip the masking work when start-stop is off: the common case)
-        off = np.zeros(np.shape(torque_nm), dtype=bool)
+        off = np.zeros(shape_of(torque_nm), dtype=bool)
         torque, speed = torque_nm, speed_radps
     cells = p.fuel_map.locate_x(speed) if p._shared_speed_axis else None
     rate = fuel_rate(p, speed, torque, cells=cells)

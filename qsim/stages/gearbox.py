@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from qsim.core.cycle import Intervals
 from qsim.core.errors import CycleError, OptionError, VehicleError
+from qsim.core.shapes import shape_of
 from qsim.kernels.compile import BoolOrArray, FloatOrArray, FloatOrArrayT, arrays, formula, select
 
 if TYPE_CHECKING:
@@ -56,7 +57,7 @@ def prescribed(veh: Gearing, iv: Intervals) -> NDArray[np.intp] | None:
     for ``min_fuel``, whose gear is chosen from the evaluated gears (:func:`choose`)."""
     n = veh.gear_ratios.size
     if n == 1:
-        return np.zeros(np.shape(iv.speed_mps), dtype=np.intp)
+        return np.zeros(shape_of(iv.speed_mps), dtype=np.intp)
     if iv.gear is not None:
         g = iv.gear
         if np.any(g > n):

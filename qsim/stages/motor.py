@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from qsim.core.errors import VehicleError
 from qsim.core.maps import Curve, Map2D, XCells
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.kernels.compile import (
     BoolOrArray,
     FloatOrArray,
@@ -133,7 +134,7 @@ def torque_limits(p: MotorParams, speed_radps: F64, cells: XCells | None = None)
         else:
             t_max = max_torque(w) * p.torque_scale
             t_min = min_torque(w) * p.torque_scale
-    unlimited = np.ndim(p.max_power_w) == 0 and np.ndim(p.max_regen_power_w) == 0 and \
+    unlimited = ndim_of(p.max_power_w) == 0 and ndim_of(p.max_regen_power_w) == 0 and \
         p.max_power_w == np.inf and p.max_regen_power_w == np.inf
     if unlimited:  # no power limits beyond the envelope curves: P/ω = ∞ changes nothing
         return t_max, t_min
@@ -231,7 +232,7 @@ def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
     loss = loss_power(p, speed_radps, torque_nm, cells)
     mech, elec = electric_power(torque_nm, speed_radps, loss)
     # (a limit of +∞, none set, is never exceeded: those comparison passes are skipped)
-    none = np.zeros(np.shape(mech), dtype=bool)
+    none = np.zeros(shape_of(mech), dtype=bool)
     unlimited = _infinite(p.max_power_w) and _infinite(p.max_regen_power_w)
     return MotorFlow(
         torque_nm=torque_nm, speed_radps=speed_radps, mech_power_w=arrays(mech), elec_power_w=arrays(elec),
@@ -243,7 +244,7 @@ def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,
 
 
 def _infinite(limit: float | F64) -> bool:
-    return np.ndim(limit) == 0 and limit == np.inf
+    return ndim_of(limit) == 0 and limit == np.inf
 
 
 @formula

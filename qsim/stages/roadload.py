@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.core.shapes import ndim_of, shape_of
 from qsim.kernels.compile import FloatOrArray, FloatOrArrayT, arrays, formula, select
 
 F64 = NDArray[np.float64]
@@ -143,7 +144,7 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
     grade: FloatOrArray
     grade_power: FloatOrArray
     if level:  # no grade force: one zero array (a read-only view for stacked variants) for it and its power
-        m_shape, shape = np.shape(p.mass_kg), np.shape(v)
+        m_shape, shape = shape_of(p.mass_kg), shape_of(v)
         if m_shape and m_shape != shape:  # (stacked variants' masses)
             shape = np.broadcast_shapes(m_shape, shape)
         grade = grade_power = np.zeros(shape) if len(shape) <= 1 else np.broadcast_to(0.0, shape)
@@ -160,7 +161,7 @@ def road_load(p: RoadLoadParams, speed_mps: F64, accel_mps2: F64, grade_rad: F64
         geared_mass = p.rotating_mass_kg - p.fixed_rotating_mass_kg
         geared = geared_inertia_power(geared_mass, accel_mps2, v)
         # (one gear: nothing is geared, geared is ±0, and subtracting it changes no nonzero power)
-        if np.ndim(geared_mass) or geared_mass != 0.0:
+        if ndim_of(geared_mass) or geared_mass != 0.0:
             inertia_power = kinetic_power(inertia, v, geared)
     return RoadLoad(aero_force_n=arrays(aero), rolling_force_n=arrays(rolling), grade_force_n=arrays(grade),
                     inertia_force_n=arrays(inertia), total_force_n=arrays(total),

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from qsim.core.shapes import shape_of
 from qsim.kernels.compile import BoolOrArray, FloatOrArray, arrays, formula, masks
 from qsim.stages.roadload import GRAVITY_MPS2
 
@@ -60,7 +61,7 @@ def wheel(p: WheelParams, force_n: F64, speed_mps: F64) -> WheelFlow:
     torque, speed, power = wheel_state(force_n, speed_mps, p.radius_m)
     if p.adhesion_coefficient is None:
         limit: F64 | float = np.inf
-        over = np.zeros(np.shape(force_n), dtype=bool)
+        over = np.zeros(shape_of(force_n), dtype=bool)
     else:
         limit = adhesion_limit(p.adhesion_coefficient, p.driven_mass_kg)
         over = masks(over_adhesion(force_n, limit))

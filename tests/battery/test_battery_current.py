@@ -36,7 +36,9 @@ def _is_square(node: ast.AST) -> bool:
 
 
 def _has_four(node: ast.AST) -> bool:
-    return any(isinstance(n, ast.Constant) and n.value in (4, 4.0) for n in ast.walk(node))
+    # a literal 4, or a 4P computed beforehand (a name with "four" in it)
+    return any((isinstance(n, ast.Constant) and n.value in (4, 4.0)) or (isinstance(n, ast.Name) and "four" in n.id)
+               for n in ast.walk(node))
 
 
 def test_the_rint_current_is_defined_once_in_the_package():
