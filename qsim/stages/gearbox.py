@@ -107,7 +107,12 @@ def choose(cost: F64, infeasible: NDArray[np.bool_], shape: tuple[int, ...]) -> 
     bad = np.broadcast_to(infeasible, shape)
     span = float(np.max(np.abs(c))) + 1.0
     pen = arrays(penalised(c, bad, span))
-    index: NDArray[np.intp] = np.argmax(pen <= tie(pen.min(axis=0)), axis=0)
+    ok = pen <= tie(pen.min(axis=0))
+    # the first gear that ties (``np.argmax(ok, axis=0)``, 0 where none does), gear by gear from the
+    # last: argmax along axis 0 copies the mask into columns first, which costs more than these few passes
+    index: NDArray[np.intp] = np.where(ok[-1], ok.shape[0] - 1, 0)
+    for g in range(ok.shape[0] - 2, -1, -1):
+        index = np.where(ok[g], g, index)
     return index
 
 
