@@ -246,10 +246,11 @@ def _released_power_w(veh, r) -> np.ndarray:
     """−(d/dt)(kinetic + potential energy) per interval, from the trace and the masses by hand."""
     spec, iv = veh.spec, r.flows.intervals
     j_m = spec.motor.inertia_kgm2 if spec.motor is not None else 0.0
-    m_rot = (spec.wheel.inertia_kgm2 + spec.final_drive.inertia_kgm2 * spec.final_drive.ratio**2
-             + j_m * spec.final_drive.ratio**2) / spec.wheel.radius_m**2
-    if spec.chassis.rotating_mass_kg is not None:
+    machine = j_m * spec.final_drive.ratio**2 / spec.wheel.radius_m**2
+    m_rot = (spec.wheel.inertia_kgm2 + spec.final_drive.inertia_kgm2 * spec.final_drive.ratio**2) / spec.wheel.radius_m**2
+    if spec.chassis.rotating_mass_kg is not None:  # the wheels' and driveline's; the motor's still counts
         m_rot = spec.chassis.rotating_mass_kg
+    m_rot = m_rot + machine
     m = veh.test_mass_kg
     return -((m + m_rot) * iv.accel_mps2 + m * G * np.sin(iv.grade_rad)) * iv.speed_mps
 

@@ -192,13 +192,19 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
         spec.engine.inertia_kgm2 if spec.engine is not None and pt.engine_drives_wheels else 0.0)
     r = wh.radius_m
     i_fd = fd.ratio
-    fixed = (wh.inertia_kgm2 + fd.inertia_kgm2 * i_fd**2) / r**2
-    per_gear = fixed + (j_gb + j_machine) * (i_fd * ratios) ** 2 / r**2
     if ch.rotating_mass_kg is not None:
-        m_rot = np.full_like(ratios, ch.rotating_mass_kg)
-        fixed = ch.rotating_mass_kg
+        # the wheels' and driveline's equivalent mass, given: it replaces their inertias (refused with
+        # them), while the machines' inertias still count through their gears
+        given = {k: v for k, v in (("wheel", wh.inertia_kgm2), ("final_drive", fd.inertia_kgm2),
+                                   ("gearbox", j_gb)) if v}
+        if given:
+            raise VehicleError(f"chassis.rotating_mass_kg replaces the wheel and driveline inertias, and "
+                               f"{', '.join(k + '.inertia_kgm2' for k in given)} is given too", file=label,
+                               fix="give either chassis.rotating_mass_kg or the inertias")
+        fixed, j_gb = ch.rotating_mass_kg, 0.0
     else:
-        m_rot = per_gear
+        fixed = (wh.inertia_kgm2 + fd.inertia_kgm2 * i_fd**2) / r**2
+    m_rot = fixed + (j_gb + j_machine) * (i_fd * ratios) ** 2 / r**2
     if ratios.size == 1:
         fixed = float(m_rot[0])  # one ratio: every rotating part keeps its speed ratio to the wheels
     road = RoadLoadParams(

@@ -33,9 +33,9 @@ import numpy as np
 from qsim.core.maps import _uniform_step, along, bilinear, curve_at, held, locate_cell
 from qsim.kernels.compile import formula, kernel
 from qsim.stages.accessories import engine_load
-from qsim.stages.brakes import drive_torque, recovers
+from qsim.stages.brakes import ENGINE_BRAKING, drive_torque, recovers
 from qsim.stages.clutch import clutch_closes, clutch_state
-from qsim.stages.driveline import _direct, constant_efficiency_stage, reflected_limit
+from qsim.stages.driveline import _direct, braking_limit, constant_efficiency_stage
 from qsim.stages.engine import (
     engine_braking,
     engine_over_speed,
@@ -43,6 +43,7 @@ from qsim.stages.engine import (
     fuel_cut_off,
     scaled_fuel_rate,
     shared_firing,
+    torque_tolerance,
 )
 from qsim.stages.gearbox import fuel_cost, penalised, tie
 from qsim.stages.roadload import (
@@ -113,7 +114,7 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
     fd_ratio, fd_eta, fd_spin, fd_direct = fd
     gb_eta0, gb_spin = gb
     share, v_min = brake
-    idle, w_launch, acc_on, acc_off, scale, has_idle_rate, idle_rate, fuel_cut, stop, w_max, clipped, shared, hold = eng
+    idle, w_launch, acc_on, acc_off, scale, has_idle_rate, idle_rate, fuel_cut, stop, w_max, clipped, shared, hold, t_tol = eng
     unscaled = scale == 1.0
     fd_spinless, gb_spinless = fd_spin == 0.0, gb_spin == 0.0
     ny = fy.shape[0]
@@ -165,9 +166,10 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
                     w_gb = w_wheel[k] * fd_ratio * ratio
                     closed = clutch_closes(w_gb, False, idle, w_launch)
                     drag = _interp(w_gb, dr_x, dr_y, dr_step) * scale if closed else 0.0
-                    lim = reflected_limit(min(engine_braking(drag, p_acc[k], w_gb, closed), 0.0), ratio, eta)
-                    if not fd_direct:
-                        lim = reflected_limit(lim, fd_ratio, fd_eta)
+                    lim = braking_limit(min(engine_braking(drag, p_acc[k], w_gb, closed), 0.0), w_gb, ratio, eta,
+                                        gb_spin, gb_spinless)
+                    if not (fd_direct and fd_spinless):
+                        lim = braking_limit(lim, w_wheel[k] * fd_ratio, fd_ratio, fd_eta, fd_spin, fd_spinless)
                 drive = drive_torque(t_wheel, v, share, v_min, lim)
                 # final drive, gearbox
                 if fd_direct and fd_spinless:
@@ -195,9 +197,9 @@ def min_fuel(speed, accel, grade_cos, grade_sin, level, wind, road, rot_mass, wh
                 if has_idle_rate and opened:
                     rate = idle_rate
                 fc = held(f) if hold else f  # (Curve.at: the curves held beyond their ends)
-                if fuel_cut and t_e <= 0.0 and not opened:  # (overrun: the cut-off needs the drag only here)
+                if fuel_cut and t_e <= t_tol and not opened:  # (overrun: the cut-off needs the drag only here)
                     drag = (curve_at(dr_y, dr_dy, i, fc) if shared else _interp(w_e, dr_x, dr_y, dr_step)) * scale
-                    rate, band = fuel_cut_off(rate, t_e, drag, opened)
+                    rate, band = fuel_cut_off(rate, t_e, drag, opened, t_tol)
                     if band:
                         rate = shared_firing(rate, t_e, drag, scaled_fuel_rate(scale, along(col0, i, f)))
                 if stop and standstill:
@@ -301,14 +303,15 @@ def _vehicle_arguments(veh):
     eng_args = (float(e.idle_speed_radps), float(w_launch), float(acc_on), float(acc_off), float(e.torque_scale),
                 e.idle_fuel_rate_gps is not None, float(e.idle_fuel_rate_gps or 0.0), bool(e.fuel_cut),
                 bool(e.stop_at_standstill), float(e.max_speed_radps), m.policy == "clip",
-                bool(e._shared_speed_axis), m.policy == "extrapolate")
+                bool(e._shared_speed_axis), m.policy == "extrapolate",
+                float(torque_tolerance(e)))
     col0 = m.__dict__.get("_along", {}).get(0.0)
     if col0 is None:  # ṁ(ω, 0) over the speed axis, as Map2D.at_x_along computes and keeps it
         m.at_x_along(m.locate_x(m.x[:1]), 0.0)
         col0 = m.__dict__["_along"][0.0]
     tq, dr = e.max_torque, e.closed_throttle_torque
     return (road_args, rot, wheel_args, fd_args, _f64(veh.gear_ratios), gb_eff, gb_args,
-            (float(br.regen_share), float(br.regen_min_speed_mps)), eng_args, _f64(m.x), float(m._x_step or 0.0),
+            (float(ENGINE_BRAKING.regen_share), float(ENGINE_BRAKING.regen_min_speed_mps)), eng_args, _f64(m.x), float(m._x_step or 0.0),
             _f64(m.y), float(m._y_step or 0.0), m._flat, m._dflat, _f64(col0), _f64(tq.x), _f64(tq.y),
             _f64(tq._dy), _step(tq.x), _f64(dr.x), _f64(dr.y), _f64(dr._dy), _step(dr.x))
 

@@ -79,9 +79,13 @@ def driveline(veh: Vehicle, iv: Intervals,
     aux = aux_stage.switched(aux_stage.evaluate(veh.auxiliaries, iv, wh.torque_nm < 0.0), engine_on)
     aux_shaft_w, _ = aux_stage.engine_fed(aux, veh.accessories.alternator_efficiency)
     t_drag_gb = engine_stage.braking_torque(e, w_gb, closed, lambda w: acc.shaft_power_w + aux_shaft_w + lv(w))
+    # brake blending: the braking first covers the driveline's own losses and the engine's drag (not
+    # shared by the brake balance: the engine brakes the driven axle, the friction brakes add the rest)
+    w_fd = wh.speed_radps * veh.final_drive_ratio
     t_lim = wheel_torque_limit(veh.final_drive, veh.final_drive_ratio,
-                               wheel_torque_limit(gearbox, gear_ratio, np.minimum(t_drag_gb, 0.0)))
-    br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)
+                               wheel_torque_limit(gearbox, gear_ratio, np.minimum(t_drag_gb, 0.0), w_fd),
+                               wh.speed_radps)
+    br = brake_stage.split(brake_stage.ENGINE_BRAKING, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)
     fd = gear_stage(veh.final_drive, veh.final_drive_ratio, br.drive_torque_nm, wh.speed_radps)
     gb = gear_stage(gearbox, gear_ratio, fd.input_torque_nm, fd.input_speed_radps)
     cl = clutch_stage.clutch(gb.input_torque_nm, gb.input_speed_radps, neutral, e.idle_speed_radps,
@@ -159,12 +163,10 @@ def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
         wheel_w = br.drive_torque_nm * fl1.wheel.speed_radps  # transmitted braking (< 0)
         crank_w = cl.torque_nm * cl.engine_speed_radps
         k = np.where((wheel_w < 0.0) & (crank_w < 0.0), crank_w / np.where(wheel_w < 0.0, wheel_w, -1.0), 0.0)
-        # the driven axle's share of the braking that the engine's drag limit left to the friction
-        # brakes (the other axle's share is friction braking whatever the engine does)
+        # the braking that the engine's drag limit left to the friction brakes (a harder engine
+        # braking on the driven axle lets the friction brakes on both axles off)
         t_w = fl1.wheel.torque_nm
-        ok = (t_w < 0.0) & (iv.speed_mps >= veh.brakes.regen_min_speed_mps)
-        free_wheel_w = np.where(ok, np.maximum(br.drive_torque_nm - veh.brakes.regen_share * t_w, 0.0)
-                                * fl1.wheel.speed_radps, 0.0)
+        free_wheel_w = np.where(t_w < 0.0, np.maximum(br.drive_torque_nm - t_w, 0.0) * fl1.wheel.speed_radps, 0.0)
         brake = (free_wheel_w > 0.0) & ~cl.open & engine1.on
         p1, l1 = alternator(alt, w1, sp1)
         free_shaft = np.where(brake, p1 + l1 + np.clip(k, 0.0, 1.0) * free_wheel_w, 0.0)

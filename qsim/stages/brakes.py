@@ -9,6 +9,11 @@ to the wheel). Below ``v_min`` no energy is recovered. The friction brakes take 
     P_fric  = -T_fric·ω_w ≥ 0
 
 Traction (``T_w ≥ 0``) passes unchanged.
+
+A conventional car's engine braking is split with :data:`ENGINE_BRAKING` (share 1, from standstill
+on): its limit ``T_lim`` is the wheel torque at which the engine sits at its closed-throttle drag less
+the shaft loads, the driveline's losses (efficiency, spin) covered first, so the friction brakes
+act only where the engine is at its drag (fuel cut off) or declutched (idling).
 """
 
 from __future__ import annotations
@@ -34,6 +39,12 @@ class BrakeFlow:
     drive_torque_nm: F64  # torque left for the powertrain at the wheel
     friction_torque_nm: F64  # ≤ 0
     friction_loss_w: F64  # ≥ 0
+
+
+#: the split of a conventional car's braking: the engine's closed-throttle drag is not blended by the
+#: brake balance (it brakes the driven axle whenever the clutch is closed, at any speed), so the
+#: driveline takes the whole braking torque down to its limit and the friction brakes the rest
+ENGINE_BRAKING = BrakeParams(regen_share=1.0, regen_min_speed_mps=0.0)
 
 
 @formula

@@ -108,14 +108,40 @@ def gear_stage(p: GearStageParams, ratio: float | F64, torque_out_nm: F64, speed
     return GearFlow(input_torque_nm=arrays(t_in), input_speed_radps=arrays(w_in), loss_w=arrays(loss))
 
 
-def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limit_nm: F64) -> F64:
-    """Output torque that corresponds to a (negative, regenerating) input torque limit.
+@formula
+def braking_limit(limit: FloatOrArray, w_in: FloatOrArray, ratio: FloatOrArray, eta: FloatOrArray,
+                  spin_w: FloatOrArray, spinless: bool) -> FloatOrArray:
+    """The output torque at which a constant-efficiency stage's input torque is ``limit`` (≤ 0, a
+    machine's braking limit) with its spin loss: the braking first covers the stage's own losses,
+    ``T_o = (T_lim − P_spin/ω_i)·i/η`` (the inverse of :func:`constant_efficiency_stage` there)."""
+    if spinless:
+        return reflected_limit(limit, ratio, eta)
+    turning = w_in > 0.0
+    spin = select(turning, spin_w / select(turning, w_in, 1.0), 0.0)
+    return reflected_limit(limit - spin, ratio, eta)
 
-    Used only to size the regenerative share of braking; spin loss is neglected here (it only makes
-    the machine see slightly less braking torque than its limit).
+
+def wheel_torque_limit(p: GearStageParams, ratio: float | F64, input_torque_limit_nm: F64,
+                       speed_out_radps: F64 | None = None) -> F64:
+    """Output torque that corresponds to a (negative, braking) input torque limit.
+
+    With ``speed_out_radps`` the stage's spin loss (and a loss map's loss torque) is covered by the
+    braking first, exactly (:func:`braking_limit`; a loss map by fixed-point steps on the loss at the
+    ideal torque); without it the spin loss is neglected (the machine then sees slightly less braking
+    torque than its limit: the electric chains size their regenerative share so).
     """
-    if _direct(p, ratio):
+    if _direct(p, ratio) and (speed_out_radps is None or _spinless(p)):
         return input_torque_limit_nm  # (what the formula below gives, without its passes)
     if p.loss_map is not None:
-        return input_torque_limit_nm * ratio
-    return arrays(reflected_limit(input_torque_limit_nm, ratio, p.efficiency))
+        if speed_out_radps is None:
+            return input_torque_limit_nm * ratio
+        w_in = np.asarray(speed_out_radps) * ratio
+        spin = np.where(w_in > 0.0, p.spin_loss_w / np.where(w_in > 0.0, w_in, 1.0), 0.0)
+        ideal = np.asarray(input_torque_limit_nm) - spin
+        for _ in range(4):  # T_i = T_o/i + |T_loss(ω_i, T_o/i)| + P_spin/ω_i = T_lim, solved for T_o/i
+            ideal = input_torque_limit_nm - spin - np.abs(p.loss_map(w_in, ideal))
+        return arrays(ideal * ratio)
+    if speed_out_radps is None:
+        return arrays(reflected_limit(input_torque_limit_nm, ratio, p.efficiency))
+    return arrays(braking_limit(input_torque_limit_nm, np.asarray(speed_out_radps) * ratio, ratio, p.efficiency,
+                                p.spin_loss_w, _spinless(p)))

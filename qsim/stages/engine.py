@@ -64,12 +64,16 @@ class EngineParams:
     stop_at_standstill: bool = False
     #: the envelope curves share the fuel map's speed axis (set by __post_init__; the kernels read it)
     _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
+    #: the torque tolerance of "at zero torque" and "at the drag torque", unscaled: TOL × the peak torque
+    _torque_tol_nm: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # the envelope curves usually share the fuel map's speed axis (ADVISOR's do): then the engine
         # speeds are located on it once per evaluation, not three times (:func:`engine`)
         shared = self.max_torque.shares_axis(self.fuel_map) and self.closed_throttle_torque.shares_axis(self.fuel_map)
         object.__setattr__(self, "_shared_speed_axis", shared)
+        peak = float(np.max(np.abs(np.asarray(self.max_torque.y, dtype=float)), initial=1.0))
+        object.__setattr__(self, "_torque_tol_nm", TOL * peak)
 
 
 @dataclass(frozen=True)
@@ -96,12 +100,14 @@ def scaled_fuel_rate(scale: FloatOrArray, value: FloatOrArray) -> FloatOrArray:
 
 
 @formula
-def fuel_cut_off(rate: FloatOrArray, torque: FloatOrArray, drag: FloatOrArray,
-                 idling: BoolOrArray) -> tuple[FloatOrArray, BoolOrArray]:
+def fuel_cut_off(rate: FloatOrArray, torque: FloatOrArray, drag: FloatOrArray, idling: BoolOrArray,
+                 tol: FloatOrArray) -> tuple[FloatOrArray, BoolOrArray]:
     """(fuel rate with cut-off at the drag torque — none there, to round-off of the chain's sums —,
-    and whether the torque lies in the band between the drag and zero, where :func:`shared_firing` applies)."""
-    overrun = (torque <= 0.0) & np.logical_not(idling)
-    cut = overrun & (torque <= drag * (1.0 - TOL) + TOL)
+    and whether the torque lies in the band between the drag and zero, where :func:`shared_firing` applies).
+    ``tol``: the torque tolerance, scaled to the engine (:func:`torque_tolerance`): a torque of round-off
+    size above zero (a map without motoring data, drag 0: the chain's sums give ±2e-16) is overrun."""
+    overrun = (torque <= tol) & np.logical_not(idling)
+    cut = overrun & (torque <= drag * (1.0 - TOL) + tol)
     return select(cut, 0.0, rate), overrun & np.logical_not(cut)
 
 
@@ -128,6 +134,11 @@ def engine_braking(drag: FloatOrArray, shaft_load_w: FloatOrArray, speed: FloatO
     """Engine braking at the gearbox input (≤ 0 where the drag wins): the drag torque less the shaft
     loads' torque where the clutch is closed, else 0 (``shaft_load_w`` at ``speed``, or at 1 where open)."""
     return select(closed, drag - shaft_load_w / select(closed, speed, 1.0), 0.0)
+
+
+def torque_tolerance(p: EngineParams) -> float | F64:
+    """The tolerance of the overrun and cut-off tests: :data:`TOL` × the engine's peak torque (N·m)."""
+    return p._torque_tol_nm * p.torque_scale
 
 
 def drag_torque(p: EngineParams, speed_radps: F64, cells: XCells | None = None) -> F64:
@@ -162,7 +173,7 @@ def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray
     (the map continued below its lowest torque) and sharing the interval between cut-off and firing
     at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``, so the fuel rate is continuous in ``T``."""
     drag = drag_torque(p, speed, cells)
-    cut, in_band = fuel_cut_off(rate, torque, drag, idling)
+    cut, in_band = fuel_cut_off(rate, torque, drag, idling, torque_tolerance(p))
     rate, band = arrays(cut), masks(in_band)
     if band.any():  # (a few passes over every point: cheaper than gathering the band's points)
         m = p.fuel_map

@@ -122,7 +122,8 @@ def test_kinetic_and_aero_lines_from_their_own_equations(loaded, vehicle, tmp_pa
     fixed = (spec.wheel.inertia_kgm2 + spec.final_drive.inertia_kgm2 * i_fd**2) / rw**2  # wheel side
     geared = (j_gb + j_m) * (i_fd * ratios) ** 2 / rw**2  # behind the gearbox, per gear
     if spec.chassis.rotating_mass_kg is not None:
-        fixed, geared = spec.chassis.rotating_mass_kg, np.zeros_like(ratios)
+        # the wheels' and driveline's equivalent mass; the machines still count through their gears
+        fixed, geared = spec.chassis.rotating_mass_kg, j_m * (i_fd * ratios) ** 2 / rw**2
     if ratios.size == 1:  # one ratio: every rotating part turns in proportion to the wheels
         fixed, geared = fixed + geared[0], np.zeros(1)
     losses = r.losses()

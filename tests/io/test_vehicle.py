@@ -70,9 +70,11 @@ def test_rotating_mass_per_gear_by_hand(tmp_path):
     i_fd, r = 4.0, 0.3
     expected = (2.0 + (0.02 + 0.15) * (i_fd * np.array([3.5, 1.5])) ** 2) / r**2
     np.testing.assert_allclose(veh.road.rotating_mass_kg, expected, rtol=1e-12)
-    # an explicit equivalent mass replaces the inertias
-    veh = qsim.load_vehicle(path, overrides={"chassis.rotating_mass_kg": 40.0})
-    np.testing.assert_allclose(veh.road.rotating_mass_kg, 40.0)
+    # an explicit equivalent mass replaces the wheel and driveline inertias; the engine's still counts
+    veh = qsim.load_vehicle(path, overrides={"chassis.rotating_mass_kg": 40.0, "wheel.inertia_kgm2": 0.0,
+                                             "gearbox.inertia_kgm2": 0.0})
+    np.testing.assert_allclose(veh.road.rotating_mass_kg, 40.0 + 0.15 * (i_fd * np.array([3.5, 1.5])) ** 2 / r**2,
+                               rtol=1e-12)
 
 
 def test_map_paths_are_relative_to_the_vehicle_file(tmp_path, monkeypatch):
