@@ -20,6 +20,7 @@ from qsim.stages.roadload import RoadLoadParams
 from qsim.stages.wheel import WheelParams
 
 if TYPE_CHECKING:  # type names only: a battery-electric run never loads the engine, genset or power net
+    from qsim.battery.constant import ConstantEfficiencyParams
     from qsim.battery.kibam import KibamParams
     from qsim.battery.rc import RCParams
     from qsim.io.schema import Control, VehicleSpec
@@ -54,7 +55,7 @@ class Vehicle:
     motor: MotorParams | None = None
     engine: EngineParams | None = None
     battery: RintParams | None = None
-    battery_model: RCParams | KibamParams | None = None  # the rc and kibam models (None: rint)
+    battery_model: RCParams | KibamParams | ConstantEfficiencyParams | None = None  # rc, kibam, constant (None: rint)
     soc_init: float = 0.0
     regen_max_torque_nm: float = np.inf
     derived: dict[str, float] = field(default_factory=dict)

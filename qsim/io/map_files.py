@@ -45,6 +45,25 @@ def envelope(path: str, mtime: float, second: str) -> tuple[np.ndarray, np.ndarr
 
 
 @lru_cache(maxsize=128)
+def power_fraction_curve(path: str, mtime: float) -> Curve:
+    """An efficiency curve over the output-power fraction ``P/P_max`` (FASTSim's 1-D curves):
+    columns ``power_fraction,efficiency``, fractions increasing from 0 to 1, efficiencies in (0, 1]."""
+    cols = read_table(Path(path), ("power_fraction", "efficiency"))
+    x, eta = cols["power_fraction"], cols["efficiency"]
+    check_increasing(x, "power_fraction", path)
+    if x[0] != 0.0 or x[-1] != 1.0:
+        raise MapError(f"power_fraction runs from {x[0]:g} to {x[-1]:g}", file=path,
+                       fix="give fractions of the maximum power from 0 to 1")
+    bad = ~((eta > 0.0) & (eta <= 1.0))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise MapError(f"efficiency {eta[k]:g} at power_fraction={x[k]:g} is outside (0, 1]", file=path,
+                       fix="efficiencies must be in (0, 1]")
+    x, eta = frozen(np.array(x, dtype=float), np.array(eta, dtype=float))
+    return Curve(x, eta, x_name="power_fraction", y_name="efficiency", source=path)
+
+
+@lru_cache(maxsize=128)
 def fuel_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fuel-rate grid in g/s, from a ``fuel_rate_gps`` map or a ``bsfc_gpkwh`` (BSFC) map.
 

@@ -27,6 +27,9 @@ class Chassis(Strict):
     driver_mass_kg: NonNeg = Field(0.0, description="driver (and passengers) added to the test mass, kg")
     rotating_mass_kg: NonNeg | None = Field(None, description="equivalent mass of rotating parts, kg; "
                                             "default: from the wheel, driveline and machine inertias")
+    gravity_mps2: Annotated[float, Field(ge=9.7, le=9.9)] = Field(
+        9.80665, description="gravitational acceleration, m/s^2 (standard gravity; FASTSim uses 9.8, the QSS "
+        "Toolbox 9.81): rolling, grade and adhesion forces")
     driven_axle_mass_share: Annotated[float, Field(gt=0, le=1)] = Field(
         0.6, description="share of the test mass on the driven axle(s), for the adhesion limit")
 
@@ -126,6 +129,21 @@ class MotorLossModel(Strict):
     inertia_kgm2: NonNeg = 0.0
 
 
+class MotorPowerFraction(Strict):
+    """Efficiency against the output-power fraction ``|P_mech|/P_max`` (FASTSim's electric machine):
+    ``P_el = P_mech/η`` motoring, ``P_el = P_mech·η_regen`` generating."""
+
+    model: Literal["power_fraction"]
+    efficiency_curve: str = Field(description="path: power_fraction,efficiency (fractions 0 to 1)")
+    max_power_w: Pos = Field(description="mechanical output power limit, both quadrants, W")
+    max_torque_nm: Pos = Field(description="shaft torque limit, N m")
+    max_speed_radps: Pos
+    regen_efficiency: Literal["same_fraction", "at_zero_power"] = Field(
+        "same_fraction", description="generating: the curve at the same |P|/P_max, or its value at 0 "
+        "(FASTSim 3.1.0, which clamps a negative fraction to 0)")
+    inertia_kgm2: NonNeg = 0.0
+
+
 class MotorDC(Strict):
     model: Literal["dc"]
     back_emf_v_per_krpm: Pos = Field(description="back-EMF constant, V per 1000 rpm (DC-equivalent)")
@@ -139,7 +157,7 @@ class MotorDC(Strict):
     inertia_kgm2: NonNeg = 0.0
 
 
-Motor = Annotated[MotorMap | MotorLossModel | MotorDC, Field(discriminator="model")]
+Motor = Annotated[MotorMap | MotorLossModel | MotorDC | MotorPowerFraction, Field(discriminator="model")]
 
 
 class Engine(Strict):
@@ -169,15 +187,43 @@ class Engine(Strict):
         return self
 
 
+class EnginePowerFraction(Strict):
+    """Efficiency against the output-power fraction ``P/P_max`` (FASTSim's fuel converter,
+    ``eff_interp_from_pwr_out``): fuel power ``P/η(P/P_max)`` whatever the speed; no drag torque."""
+
+    model: Literal["power_fraction"]
+    efficiency_curve: str = Field(description="path: power_fraction,efficiency (fractions 0 to 1)")
+    max_power_w: Pos
+    idle_speed_radps: Pos = Field(description="the speed the engine idles at (fuel depends on power only)")
+    max_speed_radps: Pos
+    idle_fuel_rate_gps: NonNeg | None = None
+    fuel: Literal["gasoline", "diesel", "custom"] = "gasoline"
+    lhv_jpkg: Pos | None = None
+    density_kgpl: Pos | None = None
+    co2_gpg: Pos | None = Field(None, description="g CO2 per g fuel")
+    stop_at_standstill: bool = False
+    inertia_kgm2: NonNeg = 0.0
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.fuel == "custom" and None in (self.lhv_jpkg, self.density_kgpl, self.co2_gpg):
+            raise ValueError("fuel = 'custom' needs lhv_jpkg, density_kgpl and co2_gpg")
+        return self
+
+
 class Battery(Strict):
-    model: Literal["rint", "rc", "kibam"] = Field("rint", description="rint: internal resistance; rc: Thevenin "
-                                                  "with RC branches; kibam: kinetic two-well model")
+    model: Literal["rint", "rc", "kibam", "constant_efficiency"] = Field(
+        "rint", description="rint: internal resistance; rc: Thevenin with RC branches; kibam: kinetic two-well "
+        "model; constant_efficiency: stored energy and one constant one-way efficiency (FASTSim)")
+    energy_capacity_j: Pos | None = Field(None, description="constant_efficiency: energy between SOC 0 and 1, J")
+    efficiency: Eff | None = Field(None, description="constant_efficiency: one-way efficiency (round trip its square)")
+    nominal_voltage_v: Pos = Field(360.0, description="constant_efficiency: the voltage currents are reported at")
     rc_r_ohm: list[Pos] | None = Field(None, description="rc: branch resistances per cell, ohm")
     rc_tau_s: list[Pos] | None = Field(None, description="rc: branch time constants, s")
     kibam_c: Annotated[float, Field(gt=0, le=1)] | None = Field(None, description="kibam: available-well fraction")
     kibam_k_per_s: Pos | None = Field(None, description="kibam: rate constant k (Manwell & McGowan), 1/s")
-    cell: str = Field(description="bundled name or path: temperature_c,soc,ocv_v,r_discharge_ohm,r_charge_ohm,capacity_ah,coulombic_efficiency")
-    cells_series: Annotated[int, Field(ge=1)]
+    cell: str | None = Field(None, description="bundled name or path: temperature_c,soc,ocv_v,r_discharge_ohm,r_charge_ohm,capacity_ah,coulombic_efficiency")
+    cells_series: Annotated[int, Field(ge=1)] = 1
     cells_parallel: Annotated[int, Field(ge=1)] = 1
     capacity_ah: Pos | None = Field(None, description="per cell; default from the table")
     coulombic_efficiency: Eff | None = None
@@ -204,6 +250,15 @@ class Battery(Strict):
                 raise ValueError("model = 'kibam' needs kibam_c and kibam_k_per_s")
         elif self.kibam_c is not None or self.kibam_k_per_s is not None:
             raise ValueError("kibam_c and kibam_k_per_s apply only to model = 'kibam'")
+        constant = self.model == "constant_efficiency"
+        if constant and (self.energy_capacity_j is None or self.efficiency is None):
+            raise ValueError("model = 'constant_efficiency' needs energy_capacity_j and efficiency")
+        if not constant and (self.energy_capacity_j is not None or self.efficiency is not None):
+            raise ValueError("energy_capacity_j and efficiency apply only to model = 'constant_efficiency'")
+        if not constant and self.cell is None:
+            raise ValueError(f"model = '{self.model}' needs cell (and cells_series)")
+        if constant and self.cell is not None:
+            raise ValueError("model = 'constant_efficiency' takes no cell table")
         if self.soc_min >= self.soc_max:
             raise ValueError(f"soc_min ({self.soc_min}) must be below soc_max ({self.soc_max})")
         if not self.soc_min <= self.soc_init <= self.soc_max:
@@ -222,6 +277,9 @@ class Accessories(Strict):
     electrical_power_w: NonNeg = 0.0
     mechanical_power_w: NonNeg = 0.0
     alternator_efficiency: Eff = 1.0
+    while_braking: Literal["from_braking", "from_fuel"] = Field(
+        "from_braking", description="a conventional car's engine-driven accessories while braking: driven by "
+        "the braking (the engine at cut-off), or by the fired engine as FASTSim does")
 
 
 class Charger(Strict):
@@ -394,7 +452,7 @@ class VehicleSpec(Strict):
     final_drive: FinalDrive
     gearbox: Gearbox | None = None
     motor: Motor | None = None
-    engine: Engine | None = None
+    engine: Annotated[Engine | EnginePowerFraction, Field(discriminator="model")] | None = None
     battery: Battery | None = None
     brakes: Brakes = Brakes()
     accessories: Accessories = Accessories()

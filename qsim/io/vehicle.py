@@ -208,7 +208,7 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
     if ratios.size == 1:
         fixed = float(m_rot[0])  # one ratio: every rotating part keeps its speed ratio to the wheels
     road = RoadLoadParams(
-        model=rl.model, mass_kg=mass, rotating_mass_kg=m_rot, fixed_rotating_mass_kg=float(fixed),
+        model=rl.model, mass_kg=mass, gravity_mps2=ch.gravity_mps2, rotating_mass_kg=m_rot, fixed_rotating_mass_kg=float(fixed),
         drag_coefficient=getattr(rl, "drag_coefficient", 0.0), frontal_area_m2=getattr(rl, "frontal_area_m2", 0.0),
         air_density_kgpm3=getattr(rl, "air_density_kgpm3", 1.2),
         rolling_coefficient=getattr(rl, "rolling_coefficient", 0.0),
@@ -216,7 +216,7 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
         coastdown_a_n=getattr(rl, "a_n", 0.0), coastdown_b_nspm=getattr(rl, "b_nspm", 0.0),
         coastdown_c_ns2pm2=getattr(rl, "c_ns2pm2", 0.0))
     wheel = WheelParams(radius_m=r, adhesion_coefficient=wh.adhesion_coefficient,
-                        driven_mass_kg=mass * ch.driven_axle_mass_share)
+                        driven_mass_kg=mass * ch.driven_axle_mass_share, gravity_mps2=ch.gravity_mps2)
     br = spec.brakes
     brakes = BrakeParams(regen_share=br.regen_share, regen_min_speed_mps=br.regen_min_speed_mps)
     if motor is not None and br.regen_max_power_w is not None:
@@ -224,7 +224,8 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
     acc = spec.accessories
     accessories = AccessoryParams(electrical_power_w=acc.electrical_power_w,
                                   mechanical_power_w=acc.mechanical_power_w,
-                                  alternator_efficiency=acc.alternator_efficiency)
+                                  alternator_efficiency=acc.alternator_efficiency,
+                                  braking_drives=acc.while_braking == "from_braking")
 
     derived["test_mass_kg"] = float(mass)
     derived["pack_mass_kg"] = float(pack_mass)
@@ -278,6 +279,14 @@ def _replace(obj, **kw):
 
 
 def _battery(b: schema.Battery, base: Path) -> tuple[RintParams, float]:
+    inf = np.inf
+    if b.model == "constant_efficiency":
+        from qsim.battery.constant import ConstantEfficiencyParams, pack
+
+        assert b.energy_capacity_j is not None and b.efficiency is not None  # (the schema checks)
+        cp = ConstantEfficiencyParams(b.energy_capacity_j, b.efficiency, b.nominal_voltage_v)
+        return pack(cp, b.soc_min, b.soc_max, b.max_discharge_power_w or inf, b.max_charge_power_w or inf), 0.0
+    assert b.cell is not None
     p, m = map_files.file_ref(b.cell, base, "battery.cell")
     table = map_files.cell_table(p, m, float(b.temperature_c))
     inf = np.inf
@@ -301,6 +310,10 @@ def _battery_model(b: schema.Battery, rint_params: RintParams):
         from qsim.battery.kibam import KibamParams
 
         return KibamParams(rint=rint_params, c=b.kibam_c, k_per_s=b.kibam_k_per_s)
+    if b.model == "constant_efficiency":
+        from qsim.battery.constant import ConstantEfficiencyParams
+
+        return ConstantEfficiencyParams(b.energy_capacity_j, b.efficiency, b.nominal_voltage_v)
     return None
 
 
@@ -330,6 +343,14 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
                            max_regen_power_w=mo.max_power_w, max_speed_radps=mo.max_speed_radps,
                            k_copper_w_per_nm2=mo.k_copper_w_per_nm2, k_iron_w_per_radps=mo.k_iron_w_per_radps,
                            k_windage_w_per_radps3=mo.k_windage_w_per_radps3, constant_loss_w=mo.constant_loss_w)
+    if mo.model == "power_fraction":
+        p, m = map_files.file_ref(mo.efficiency_curve, base, f"{key}.efficiency_curve")
+        w = np.array([0.0, mo.max_speed_radps])
+        return MotorParams(model="power_fraction", max_torque=Curve(w, np.full(2, mo.max_torque_nm)),
+                           min_torque=Curve(w, np.full(2, -mo.max_torque_nm)), max_power_w=mo.max_power_w,
+                           max_regen_power_w=mo.max_power_w, max_speed_radps=mo.max_speed_radps,
+                           efficiency_curve=map_files.power_fraction_curve(p, m),
+                           regen_at_zero_power=mo.regen_efficiency == "at_zero_power")
     # dc machine: K in V·s/rad from V per 1000 rpm; supply voltage from the pack's nominal OCV
     k = mo.back_emf_v_per_krpm / (1000.0 * 2.0 * np.pi / 60.0)
     supply = float(battery.ocv_v(np.asarray(0.5))) if battery is not None else inf
@@ -339,8 +360,16 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
                        max_speed_radps=mo.max_speed_radps or (supply / k if np.isfinite(supply) else inf))
 
 
-def _engine(e: schema.Engine, base: Path) -> EngineParams:
-    from qsim.stages.engine import EngineParams
+def _engine(e: schema.Engine | schema.EnginePowerFraction, base: Path) -> EngineParams:
+    from qsim.stages.engine import EngineParams, power_fraction_engine
+
+    if isinstance(e, schema.EnginePowerFraction):
+        p, m = map_files.file_ref(e.efficiency_curve, base, "engine.efficiency_curve")
+        lhv, dens, co2 = FUELS.get(e.fuel, (None, None, None))
+        return power_fraction_engine(
+            map_files.power_fraction_curve(p, m), e.max_power_w, e.idle_speed_radps, e.max_speed_radps,
+            lhv_jpkg=e.lhv_jpkg or lhv, density_kgpl=e.density_kgpl or dens, co2_gpg=e.co2_gpg or co2,
+            idle_fuel_rate_gps=e.idle_fuel_rate_gps, stop_at_standstill=e.stop_at_standstill)
 
     p, m = map_files.file_ref(e.fuel_map, base, "engine.fuel_map")
     pe, me = map_files.file_ref(e.envelope, base, "engine.envelope")

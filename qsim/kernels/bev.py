@@ -308,7 +308,7 @@ def arguments(veh, iv, m: int):
     cols[CR0], cols[CR1] = road.rolling_coefficient, road.rolling_coefficient_spm
     cols[MASS], cols[ROT], cols[GEARED] = road.mass_kg, moving_rot, geared
     cols[RADIUS] = wh.radius_m
-    cols[ADHESION_N] = adhesion_limit(wh.adhesion_coefficient, wh.driven_mass_kg) if adhesion else 0.0
+    cols[ADHESION_N] = adhesion_limit(wh.adhesion_coefficient, wh.driven_mass_kg, wh.gravity_mps2) if adhesion else 0.0
     cols[FD_RATIO], cols[FD_ETA], cols[FD_SPIN] = veh.final_drive_ratio, fd.efficiency, fd.spin_loss_w
     cols[GB_RATIO], cols[GB_ETA], cols[GB_SPIN] = gr, gb.efficiency, gb.spin_loss_w
     cols[SHARE], cols[V_MIN] = veh.brakes.regen_share, veh.brakes.regen_min_speed_mps

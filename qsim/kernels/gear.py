@@ -271,7 +271,8 @@ def _vehicle_arguments(veh):
     e, road, wh, fd, gb = veh.engine, veh.road, veh.wheel, veh.final_drive, veh.gearbox
     acc, br = veh.accessories, veh.brakes
     m = e.fuel_map
-    if (veh.auxiliaries is not None or gb.loss_map is not None or fd.loss_map is not None or m.policy == "raise"
+    if (veh.auxiliaries is not None or gb.loss_map is not None or e.efficiency_curve is not None
+            or not acc.braking_drives or fd.loss_map is not None or m.policy == "raise"
             or not _scalar(road.mass_kg, road.drag_coefficient, road.frontal_area_m2, road.rolling_coefficient,
                            road.rolling_coefficient_spm, road.coastdown_a_n, road.coastdown_b_nspm,
                            road.coastdown_c_ns2pm2, wh.radius_m, wh.driven_mass_kg, fd.efficiency,
@@ -289,7 +290,7 @@ def _vehicle_arguments(veh):
     rot = np.broadcast_to(np.asarray(road.rotating_mass_kg, dtype=float), (n_g,)).copy()
     adhesion = wh.adhesion_coefficient is not None
     wheel_args = (float(wh.radius_m), adhesion,
-                  float(adhesion_limit(wh.adhesion_coefficient, wh.driven_mass_kg)) if adhesion else 0.0)
+                  float(adhesion_limit(wh.adhesion_coefficient, wh.driven_mass_kg, wh.gravity_mps2)) if adhesion else 0.0)
     fd_args = (float(veh.final_drive_ratio), float(fd.efficiency), float(fd.spin_loss_w),
                bool(_direct(fd, veh.final_drive_ratio)))
     gb_eff = np.atleast_1d(np.asarray(gb.efficiency, dtype=float))

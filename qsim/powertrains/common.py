@@ -37,6 +37,7 @@ def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init: float | F64,
     model = veh.battery_model
     if model is None:
         return rint(required(veh, veh.battery, "battery"), power_w, dt_s, soc_init, path=path)
+    from qsim.battery.constant import ConstantEfficiencyParams, constant_efficiency
     from qsim.battery.kibam import KibamParams, kibam
     from qsim.battery.rc import RCParams, rc
 
@@ -44,6 +45,8 @@ def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init: float | F64,
         return rc(model, power_w, dt_s, soc_init)
     if isinstance(model, KibamParams):
         return kibam(model, power_w, dt_s, soc_init)
+    if isinstance(model, ConstantEfficiencyParams):
+        return constant_efficiency(model, required(veh, veh.battery, "battery"), power_w, dt_s, soc_init)
     raise OptionError(f"unknown battery model {type(model).__name__}")
 
 

@@ -78,7 +78,9 @@ def driveline(veh: Vehicle, iv: Intervals,
     # auxiliary subsystems: fed through the alternator while the engine runs
     aux = aux_stage.switched(aux_stage.evaluate(veh.auxiliaries, iv, wh.torque_nm < 0.0), engine_on)
     aux_shaft_w, _ = aux_stage.engine_fed(aux, veh.accessories.alternator_efficiency)
-    t_drag_gb = engine_stage.braking_torque(e, w_gb, closed, lambda w: acc.shaft_power_w + aux_shaft_w + lv(w))
+    braking_load = (lambda w: acc.shaft_power_w + aux_shaft_w + lv(w)) if veh.accessories.braking_drives else (
+        lambda w: 0.0)  # (FASTSim's convention: the fired engine drives the accessories while braking)
+    t_drag_gb = engine_stage.braking_torque(e, w_gb, closed, braking_load)
     # brake blending: the braking first covers the driveline's own losses and the engine's drag (not
     # shared by the brake balance: the engine brakes the driven axle, the friction brakes add the rest)
     w_fd = wh.speed_radps * veh.final_drive_ratio

@@ -4,7 +4,10 @@ Electric vehicles: ``P_acc`` is drawn from the power bus at all times. Conventio
 accessories are driven by the engine — mechanical loads directly, electrical loads through the
 alternator with efficiency ``η_alt`` — so the engine carries ``T_acc = P_mech/ω_e`` with
 ``P_mech = P_mech_load + P_el_load/η_alt``; the alternator's loss is its own audit line. While the
-engine is stopped (start–stop) the engine-driven accessories are off.
+engine is stopped (start–stop) the engine-driven accessories are off. While braking, qsim's default lets
+the braking drive them (the engine's braking limit is its drag less their torque, so the engine can
+stay at cut-off); ``braking_drives = False`` (``accessories.while_braking = "from_fuel"``) is
+FASTSim's convention: the engine is fired for them whatever the wheels do.
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ class AccessoryParams:
     electrical_power_w: float | F64 = 0.0
     mechanical_power_w: float | F64 = 0.0
     alternator_efficiency: float = 1.0
+    #: while braking, the braking drives the engine's accessories (the engine at cut-off); False: the
+    #: fired engine does (FASTSim's convention), so engine braking leaves their load out
+    braking_drives: bool = True
 
 
 @dataclass(frozen=True)

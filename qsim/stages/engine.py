@@ -62,6 +62,9 @@ class EngineParams:
     launch_speed_radps: float | None = None
     fuel_cut: bool = True
     stop_at_standstill: bool = False
+    #: the power_fraction model (:func:`power_fraction_engine`): efficiency over ``P/P_max``, W
+    efficiency_curve: Curve | None = None
+    max_power_w: float = np.inf
     #: the envelope curves share the fuel map's speed axis (set by __post_init__; the kernels read it)
     _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
     #: the torque tolerance of "at zero torque" and "at the drag torque", unscaled: TOL × the peak torque
@@ -156,11 +159,38 @@ def braking_torque(p: EngineParams, speed_radps: F64, closed: NDArray[np.bool_],
                                  speed_radps, closed))
 
 
+def power_fraction_engine(curve: Curve, max_power_w: float, idle_speed_radps: float, max_speed_radps: float, *,
+                          lhv_jpkg: float, density_kgpl: float, co2_gpg: float, idle_fuel_rate_gps: float | None = None,
+                          stop_at_standstill: bool = False) -> EngineParams:
+    """An engine of efficiency ``η(P/P_max)`` over its output-power fraction (FASTSim's fuel converter):
+    fuel power ``P/η`` for ``P = T·ω > 0`` at any speed, none for ``P ≤ 0``; no closed-throttle drag;
+    the torque envelope ``P_max/ω`` on a speed grid from idle (its fuel map, on the same grid, only
+    keeps the map-based helpers working: :func:`fuel_rate` uses the curve)."""
+    w = np.geomspace(idle_speed_radps, max_speed_radps, 400)
+    t_max = max_power_w / w
+    t = np.array([0.0, float(t_max.max())])
+    ww, tt = np.meshgrid(w, t, indexing="ij")
+    p = ww * tt
+    fuel = p / np.interp(p / max_power_w, curve.x, curve.y) / lhv_jpkg * 1e3
+    return EngineParams(fuel_map=Map2D(w, t, fuel, z_name="fuel_rate_gps", source=curve.source),
+                        max_torque=Curve(w, t_max), closed_throttle_torque=Curve(w, np.zeros_like(w)),
+                        idle_speed_radps=idle_speed_radps, max_speed_radps=max_speed_radps, lhv_jpkg=lhv_jpkg,
+                        density_kgpl=density_kgpl, co2_gpg=co2_gpg, idle_fuel_rate_gps=idle_fuel_rate_gps,
+                        fuel_cut=True, stop_at_standstill=stop_at_standstill, efficiency_curve=curve,
+                        max_power_w=max_power_w)
+
+
 def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
               cells: XCells | None = None) -> F64:
     """Fuel rate in g/s at the operating points (no mode logic); ``scale``: the torque scale of
     those points where they are a subset of the engine's variants (default ``p.torque_scale``);
-    ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
+    ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`).
+    A ``power_fraction`` engine: ``T·ω/η(T·ω/P_max)/LHV`` (none for ``T·ω ≤ 0``)."""
+    if p.efficiency_curve is not None:
+        power = np.asarray(torque_nm * speed_radps, dtype=float) * (1.0 / p.torque_scale)
+        eta = p.efficiency_curve(np.clip(power / p.max_power_w, 0.0, 1.0))
+        rate: F64 = np.where(power > 0.0, power / eta, 0.0) * (1e3 / p.lhv_jpkg) * p.torque_scale
+        return rate
     s = p.torque_scale if scale is None else scale
     m = p.fuel_map
     t = torque_nm if np.ndim(s) == 0 and s == 1.0 else torque_nm / s  # (T/1 is T: skip the pass)

@@ -9,6 +9,10 @@ Sign convention: shaft torque ``T > 0`` motoring, ``T < 0`` generating; electric
   efficiency kept at corresponding points).
 * ``loss_model``: ``P_loss = k_c·T² + k_i·ω + k_w·ω³ + C`` (copper, iron, windage, constant),
   Guzzella & Sciarretta §3.3; ``C`` applies only while the machine is active (T ≠ 0 or ω ≠ 0).
+* ``power_fraction``: efficiency against the output-power fraction ``x = |T·ω|/P_max`` (FASTSim's
+  electric machine, ``eff_interp_achieved``): ``P_el = T·ω/η(x)`` motoring, ``P_el = T·ω·η_g``
+  generating, ``η_g = η(x)`` or (FASTSim 3.1.0) ``η(0)``; the loss ``T·ω·(1/η − 1)`` resp.
+  ``−T·ω·(1 − η_g)`` is ≥ 0.
 * ``dc``: DC-machine equivalent circuit for small brushless hub motors: ``T = K·(I - I₀)``,
   back-EMF ``K·ω``, armature resistance ``R``: ``P_el = (K·ω + R·I)·I`` with ``I = T/K + I₀·sgn(ω)``;
   losses ``R·I² + K·I₀·ω`` (friction and no-load loss); the controller adds ``(1/η_c - 1)`` of the
@@ -65,6 +69,10 @@ class MotorParams:
     max_current_a: float = np.inf
     supply_voltage_v: float = np.inf
     controller_efficiency: float = 1.0
+    # power_fraction model: efficiency over |P_mech|/P_max (max_power_w), regeneration at the same
+    # fraction or at the curve's zero-power value
+    efficiency_curve: Curve | None = None
+    regen_at_zero_power: bool = False
     #: the envelope curves share the loss map's speed axis (set by __post_init__; the kernels read it)
     _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
 
@@ -209,6 +217,8 @@ def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells: XCells |
         loss: F64 = (p.k_copper_w_per_nm2 * torque_nm * torque_nm + p.k_iron_w_per_radps * np.abs(w)
                      + p.k_windage_w_per_radps3 * np.abs(w) ** 3 + np.where(active, p.constant_loss_w, 0.0))
         return loss
+    if p.model == "power_fraction":
+        return arrays(power_fraction_loss(p, torque_nm * speed_radps))
     if p.model == "dc":
         w = speed_radps
         current = torque_nm / p.k_nm_per_a + p.no_load_current_a * np.sign(w)
@@ -218,6 +228,18 @@ def loss_power(p: MotorParams, speed_radps: F64, torque_nm: F64, cells: XCells |
         controller = np.where(p_machine > 0.0, p_machine * (1.0 / eta - 1.0), -p_machine * (1.0 - eta))
         return machine + controller
     raise ValueError(p.model)
+
+
+def power_fraction_loss(p: MotorParams, mech_w: F64) -> F64:
+    """The loss of a ``power_fraction`` machine at the shaft powers ``mech_w`` (W; module text)."""
+    curve = p.efficiency_curve
+    if curve is None:
+        raise VehicleError("a 'power_fraction' motor needs its efficiency curve", fix="give motor.efficiency_curve")
+    mech = np.asarray(mech_w, dtype=float)
+    eta = curve(np.abs(mech) / p.max_power_w)
+    eta_regen = curve(np.zeros(1))[0] if p.regen_at_zero_power else eta
+    loss: F64 = np.where(mech > 0.0, mech * (1.0 / eta - 1.0), -mech * (1.0 - eta_regen))
+    return loss
 
 
 def motor(p: MotorParams, torque_nm: F64, speed_radps: F64,

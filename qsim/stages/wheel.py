@@ -23,6 +23,7 @@ class WheelParams:
     radius_m: float | F64
     adhesion_coefficient: float | None = None
     driven_mass_kg: float | F64 = 0.0  # static mass on the driven axle(s)
+    gravity_mps2: float = GRAVITY_MPS2  # the vehicle's gravitational acceleration (chassis.gravity_mps2)
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,9 @@ def wheel_state(force: FloatOrArray, v: FloatOrArray,
 
 
 @formula
-def adhesion_limit(mu: FloatOrArray, driven_mass: FloatOrArray) -> FloatOrArray:
+def adhesion_limit(mu: FloatOrArray, driven_mass: FloatOrArray, g: FloatOrArray) -> FloatOrArray:
     """The most tractive force the driven wheels transmit, ``μ·m_driven·g``, N."""
-    return mu * driven_mass * GRAVITY_MPS2
+    return mu * driven_mass * g
 
 
 @formula
@@ -62,7 +63,7 @@ def wheel(p: WheelParams, force_n: F64, speed_mps: F64) -> WheelFlow:
         limit: F64 | float = np.inf
         over = np.zeros(np.shape(force_n), dtype=bool)
     else:
-        limit = adhesion_limit(p.adhesion_coefficient, p.driven_mass_kg)
+        limit = adhesion_limit(p.adhesion_coefficient, p.driven_mass_kg, p.gravity_mps2)
         over = masks(over_adhesion(force_n, limit))
     return WheelFlow(force_n=force_n, torque_nm=arrays(torque), speed_radps=arrays(speed), power_w=arrays(power),
                      adhesion_limit_n=limit, over_adhesion=over)
