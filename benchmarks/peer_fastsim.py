@@ -154,15 +154,19 @@ def _apply_variant(vd: dict, *, mass_kg=None, motor_power_w=None, engine_power_w
             fc["pwr_out_max_init_watts"] *= scale
 
 
-def make_cycle(time_s: Sequence[float], speed_mps: Sequence[float]):
-    """``fastsim.Cycle`` from arrays: flat road (grade 0), FASTSim's default
+def make_cycle(time_s: Sequence[float], speed_mps: Sequence[float], grade: Sequence[float] | None = None):
+    """``fastsim.Cycle`` from arrays: flat road (grade 0) unless ``grade`` (rise/run per
+    sample; FASTSim applies each sample's grade to the step ending there), FASTSim's default
     ambient/elevation.  FASTSim derives ``dist_meters`` itself."""
     fsim = _fsim()
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_mps, dtype=float)
     if t.shape != v.shape or t.ndim != 1 or t.size < 2:
         raise ValueError("time_s and speed_mps must be 1-D arrays of equal length >= 2")
-    return fsim.Cycle.from_dict({"time_seconds": t.tolist(), "speed_meters_per_second": v.tolist()})
+    d: dict[str, Any] = {"time_seconds": t.tolist(), "speed_meters_per_second": v.tolist()}
+    if grade is not None:
+        d["grade"] = np.asarray(grade, dtype=float).tolist()
+    return fsim.Cycle.from_dict(d)
 
 
 def make_sim_params(trace_miss: str = "error"):
@@ -178,6 +182,16 @@ def load_cycle_csv(path: str) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``time_s,speed_mps`` CSV (one header line)."""
     a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     return a[:, 0].copy(), a[:, 1].copy()
+
+
+def load_grade_csv(path: str) -> np.ndarray | None:
+    """The ``grade`` column of a cycle CSV (rise/run), or None where it has none."""
+    with open(path, encoding="utf-8") as f:
+        header = [h.strip() for h in f.readline().split(",")]
+    if "grade" not in header:
+        return None
+    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return a[:, header.index("grade")].copy()
 
 
 # --------------------------------------------------------------------------
@@ -340,7 +354,7 @@ def _extract(sd_dict: dict, time_s: np.ndarray, speed_mps: np.ndarray) -> dict[s
 def run_once(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, *,
              trace_miss: str = "error", save_history: bool = True,
              mass_kg: float | None = None, motor_power_w: float | None = None,
-             engine_power_w: float | None = None) -> dict[str, Any]:
+             engine_power_w: float | None = None, grade: np.ndarray | None = None) -> dict[str, Any]:
     """Run one FASTSim ``SimDrive.run()`` of a bundled vehicle on the given trace.
 
     Returns SI results (J, m, W, kg). Key fields: ``distance_m``; BEV/HEV:
@@ -358,7 +372,7 @@ def run_once(vehicle: str, time_s: np.ndarray, speed_mps: np.ndarray, *,
     v = np.asarray(speed_mps, dtype=float)
     veh = load_vehicle(vehicle, save_history=save_history, mass_kg=mass_kg,
                        motor_power_w=motor_power_w, engine_power_w=engine_power_w)
-    sd = fsim.SimDrive(veh, make_cycle(t, v), make_sim_params(trace_miss))
+    sd = fsim.SimDrive(veh, make_cycle(t, v, grade), make_sim_params(trace_miss))
     sd.run()
     res = _extract(sd.to_dict(), t, v)
     res["vehicle"] = vehicle.lower()
@@ -683,20 +697,22 @@ def dump_reference(out_path: str, cycles: dict[str, str],
                         + " ".join(f"--ref-cycle {k}={v}" for k, v in cycles.items())
                         + " --vehicles " + ",".join(vehicles),
         "settings": {"sim_params": "SimParams.default()", "trace_miss": "error",
-                     "save_interval": 1, "grade": 0.0},
+                     "save_interval": 1, "grade": "the cycle's grade column where it has one, else 0"},
         "cycles": {},
         "vehicles": {},
         "results": {},
     }
     for cname, path in cycles.items():
         t, v = load_cycle_csv(path)
+        grade = load_grade_csv(path)
         ref["cycles"][cname] = {"file": os.path.basename(path), "sha256": _sha256(path),
-                                "n_points": len(t), "duration_s": float(t[-1] - t[0])}
+                                "n_points": len(t), "duration_s": float(t[-1] - t[0]),
+                                "grade": grade is not None}
         for veh in vehicles:
             try:
-                r = run_once(veh, t, v)
+                r = run_once(veh, t, v, grade=grade)
             except Exception as e:  # noqa: BLE001 - FASTSim's trace-miss error type is its own: rerun with 'allow'
-                r = run_once(veh, t, v, trace_miss="allow")
+                r = run_once(veh, t, v, trace_miss="allow", grade=grade)
                 r["note"] = ("FASTSim raised with trace_miss='error' (" + _short_error(e)
                              + "); result is a rerun with trace_miss='allow'")
             ref["results"].setdefault(veh, {})[cname] = r

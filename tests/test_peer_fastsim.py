@@ -45,7 +45,8 @@ def _qsim_with_fastsim_road_load(tmp_path, veh: dict) -> qsim.Vehicle:
 # the runs where FASTSim followed the trace (its Fusion and Prius fall behind on US06, so the trace
 # it evaluated there is not the cycle's)
 FOLLOWED = [(v, c) for v, runs in sorted(REFERENCE["results"].items()) for c, ref in sorted(runs.items())
-            if ref["trace_met"]]
+            if ref["trace_met"] and not REFERENCE["cycles"][c].get("grade")]  # (flat traces: the recorded
+# trip's grade is compared with the imported vehicles, tests/io/test_fastsim_import.py)
 
 
 def test_the_reference_covers_every_vehicle_on_udds_and_hwfet():
