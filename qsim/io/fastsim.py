@@ -12,7 +12,8 @@ TOML's comments name the source file and FASTSim's field of every number.
 Not expressed (the TOML says so where it applies): FASTSim's engine power ramp
 (``pwr_ramp_lag_seconds``: it limits the engine's power while it rises, which matters only where
 FASTSim then falls behind the trace, as its Fusion does on US06). A hybrid (``HEV``, a parallel
-hybrid) is refused: qsim has no parallel-hybrid powertrain yet.
+hybrid) is refused: qsim has no parallel-hybrid powertrain yet. FASTSim 2 database rows are put in
+FASTSim 3's shape first (:mod:`qsim.io.fastsim2`).
 """
 
 from __future__ import annotations
@@ -105,14 +106,21 @@ def _curve(doc: dict[str, Any], dotted: str, source: str) -> tuple[list[float], 
 
 
 def _csv(x: list[float], y: list[float], source: str, field_name: str) -> str:
-    rows = [f"# from {source}, FASTSim field {field_name} (Apache-2.0, NREL FASTSim)",
+    rows = [f"# from {source}, FASTSim's {field_name} (Apache-2.0, NREL FASTSim)",
             "power_fraction,efficiency"] + [f"{a!r},{b!r}" for a, b in zip(x, y, strict=True)]
     return "\n".join(rows) + "\n"
 
 
 class _Toml:
-    def __init__(self) -> None:
+    def __init__(self, renames: dict[str, str] | None = None) -> None:
         self.lines: list[str] = []
+        # the source's own names for FASTSim 3's fields (a FASTSim 2 row's columns), longest first
+        self.renames = sorted((renames or {}).items(), key=lambda kv: -len(kv[0]))
+
+    def _named(self, note: str) -> str:
+        for k, v in self.renames:
+            note = note.replace(k, v)
+        return note
 
     def section(self, name: str) -> None:
         self.lines += ["", f"[{name}]"]
@@ -126,15 +134,17 @@ class _Toml:
             text = "[" + ", ".join(repr(float(v)) for v in value) + "]"
         else:
             text = repr(float(value))
-        self.lines.append(f"{name} = {text}  # {note}")
+        self.lines.append(f"{name} = {text}  # {self._named(note)}")
 
     def comment(self, text: str) -> None:
-        self.lines.append(f"# {text}")
+        self.lines.append(f"# {self._named(text)}")
 
 
-def from_fastsim3(doc: dict[str, Any], source: str, stem: str) -> Imported:
+def from_fastsim3(doc: dict[str, Any], source: str, stem: str, renames: dict[str, str] | None = None,
+                  row: str | None = None) -> Imported:
     """The qsim vehicle of a FASTSim 3 vehicle (``source``: the file, named in the comments;
-    ``stem``: the name the curve files beside the TOML start with)."""
+    ``stem``: the name the curve files beside the TOML start with; ``renames`` and ``row``: a FASTSim
+    2 database row put in FASTSim 3's shape, :func:`qsim.io.fastsim2.as_fastsim3`)."""
     pt = doc["pt_type"]
     kind = next(iter(pt)) if isinstance(pt, dict) and pt else str(pt)
     if kind in NEEDS:
@@ -144,15 +154,21 @@ def from_fastsim3(doc: dict[str, Any], source: str, stem: str) -> Imported:
         raise _fail(source, f"unknown FASTSim powertrain {kind!r}", "give a FASTSim 3 BEV or Conv vehicle")
     p = f"pt_type.{kind}"
     src = Path(source).name
-    t = _Toml()
+    t = _Toml(renames)
     out = Imported(toml="")
     name = str(doc.get("name") or stem)
-    t.comment(f"Imported from FASTSim 3 vehicle file {src} by `qsim import fastsim` (NREL FASTSim, Apache-2.0).")
-    t.comment("Every number names the FASTSim field it comes from; 'FASTSim 3.1.0' marks its fixed conventions.")
+    if row is None:
+        t.comment(f"Imported from FASTSim 3 vehicle file {src} by `qsim import fastsim` (NREL FASTSim, Apache-2.0).")
+        t.comment("Every number names the FASTSim field it comes from; 'FASTSim 3.1.0' marks its fixed conventions.")
+    else:
+        t.lines.append(f"# Imported from FASTSim 2 vehicle database {src}, row {row!r}, by `qsim import fastsim --row`")
+        t.lines.append("# (NREL FASTSim, Apache-2.0). Every number names the database column (or FASTSim 2's rule) it")
+        t.lines.append("# comes from; 'FASTSim 3.1.0' marks the conventions of FASTSim 3.1.0, which runs such rows.")
     t.key("schema_version", 1, "qsim vehicle format")
     t.lines[-1] = "schema_version = 1"
     t.lines.append(f'name = "{stem}"')
-    t.lines.append(f'description = "{name} (FASTSim 3: {src})"')
+    desc = f"FASTSim 3: {src}" if row is None else f"FASTSim 2 database: {src}"
+    t.lines.append('description = "' + f"{name} ({desc})".replace('"', "'") + '"')
     t.lines.append(f'powertrain = "{POWERTRAINS[kind]}"')
 
     mass = _get(doc, "mass_kilograms", source)
@@ -187,7 +203,7 @@ def from_fastsim3(doc: dict[str, Any], source: str, stem: str) -> Imported:
         t.key("efficiency", float(eta_tx), f"{p}.transmission.eff_interp (both directions, as FASTSim)")
         x, y = _curve(doc, f"{p}.em.eff_interp_achieved", source)
         curve = f"{stem}_motor_eff.csv"
-        out.files[curve] = _csv(x, y, src, f"{p}.em.eff_interp_achieved")
+        out.files[curve] = _csv(x, y, src, t._named(f"{p}.em.eff_interp_achieved"))
         p_max = _number(doc, f"{p}.em.pwr_out_max_watts", source)
         t.section("motor")
         t.lines.append('model = "power_fraction"')
@@ -224,7 +240,7 @@ def from_fastsim3(doc: dict[str, Any], source: str, stem: str) -> Imported:
         t.key("efficiency", float(eta_tx), f"{p}.transmission.eff_interp (traction; FASTSim's engine does not brake)")
         x, y = _curve(doc, f"{fc}.eff_interp_from_pwr_out", source)
         curve = f"{stem}_engine_eff.csv"
-        out.files[curve] = _csv(x, y, src, f"{fc}.eff_interp_from_pwr_out")
+        out.files[curve] = _csv(x, y, src, t._named(f"{fc}.eff_interp_from_pwr_out"))
         lhv = _number(doc, f"{p}.fs.specific_energy_joules_per_kilogram", source)
         t.section("engine")
         t.lines.append('model = "power_fraction"')
@@ -239,6 +255,8 @@ def from_fastsim3(doc: dict[str, Any], source: str, stem: str) -> Imported:
         t.key("lhv_jpkg", lhv, f"{p}.fs.specific_energy_joules_per_kilogram")
         t.key("density_kgpl", 0.749, "not in FASTSim: gasoline")
         t.key("co2_gpg", 3.09, "not in FASTSim: gasoline")
+        if _get(doc, p, source).get("stop_start"):
+            t.key("stop_at_standstill", True, "stop_start")
         ramp = _get(doc, f"{fc}.pwr_ramp_lag_seconds", source)
         t.comment(f"not expressed: {fc}.pwr_ramp_lag_seconds = {ramp} (FASTSim's engine power ramp; it matters "
                   "only where FASTSim then misses the trace, e.g. the Fusion on US06)")
@@ -254,12 +272,15 @@ def from_fastsim3(doc: dict[str, Any], source: str, stem: str) -> Imported:
 def import_file(path: str | Path, out: str | Path, row: str | None = None) -> list[Path]:
     """Import the FASTSim 3 vehicle ``path`` (or, with ``row``, that row of the FASTSim 2 vehicle
     database CSV ``path``) into the vehicle file ``out`` (curves beside it); the paths written."""
-    if row is not None:
-        raise _fail(str(path), "FASTSim 2 vehicle database rows are not imported yet",
-                    "import a FASTSim 3 vehicle file (YAML)")
-    doc = read_yaml(path)
     target = Path(out)
-    imported = from_fastsim3(doc, str(path), target.stem)
+    if row is not None:
+        from qsim.io import fastsim2
+
+        rows = fastsim2.read_rows(path)
+        doc, renames = fastsim2.as_fastsim3(fastsim2.find_row(rows, row, str(path)), str(path))
+        imported = from_fastsim3(doc, str(path), target.stem, renames, row=row)
+    else:
+        imported = from_fastsim3(read_yaml(path), str(path), target.stem)
     written = []
     for name, text in imported.files.items():
         (target.parent / name).write_text(text, encoding="utf-8")
