@@ -12,6 +12,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from qsim.io.schema_aux import Auxiliaries
+from qsim.io.schema_fastsim import EnginePowerFraction, MotorPowerFraction
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 from qsim.powertrains import registry
 from qsim.strategies.names import NAMES, THERMOSTAT
@@ -129,21 +130,6 @@ class MotorLossModel(Strict):
     inertia_kgm2: NonNeg = 0.0
 
 
-class MotorPowerFraction(Strict):
-    """Efficiency against the output-power fraction ``|P_mech|/P_max`` (FASTSim's electric machine):
-    ``P_el = P_mech/η`` motoring, ``P_el = P_mech·η_regen`` generating."""
-
-    model: Literal["power_fraction"]
-    efficiency_curve: str = Field(description="path: power_fraction,efficiency (fractions 0 to 1)")
-    max_power_w: Pos = Field(description="mechanical output power limit, both quadrants, W")
-    max_torque_nm: Pos = Field(description="shaft torque limit, N m")
-    max_speed_radps: Pos
-    regen_efficiency: Literal["same_fraction", "at_zero_power"] = Field(
-        "same_fraction", description="generating: the curve at the same |P|/P_max, or its value at 0 "
-        "(FASTSim 3.1.0, which clamps a negative fraction to 0)")
-    inertia_kgm2: NonNeg = 0.0
-
-
 class MotorDC(Strict):
     model: Literal["dc"]
     back_emf_v_per_krpm: Pos = Field(description="back-EMF constant, V per 1000 rpm (DC-equivalent)")
@@ -177,35 +163,20 @@ class Engine(Strict):
     fuel_cut: bool = True
     stop_at_standstill: bool = False
     inertia_kgm2: NonNeg = 0.0
+    # the QSS Toolbox's engine conventions, as options
+    fuel_cut_torque_nm: float | None = Field(None, description="QSS: no fuel wherever the clutch is closed and the "
+                                             "torque is below this (instead of the cut-off at the drag torque)")
+    idle_fuel_power_w: NonNeg | None = Field(None, description="QSS: the idle fuel given as a fuel power, W")
+    accessory_fuel_power_w: NonNeg = Field(0.0, description="QSS: accessories as a fuel power added while the engine runs, W")
 
     @model_validator(mode="after")
     def _check(self):
         if self.peak_torque_nm is not None and self.peak_power_w is not None:
             raise ValueError("give peak_torque_nm or peak_power_w, not both")
-        if self.fuel == "custom" and None in (self.lhv_jpkg, self.density_kgpl, self.co2_gpg):
-            raise ValueError("fuel = 'custom' needs lhv_jpkg, density_kgpl and co2_gpg")
-        return self
-
-
-class EnginePowerFraction(Strict):
-    """Efficiency against the output-power fraction ``P/P_max`` (FASTSim's fuel converter,
-    ``eff_interp_from_pwr_out``): fuel power ``P/η(P/P_max)`` whatever the speed; no drag torque."""
-
-    model: Literal["power_fraction"]
-    efficiency_curve: str = Field(description="path: power_fraction,efficiency (fractions 0 to 1)")
-    max_power_w: Pos
-    idle_speed_radps: Pos = Field(description="the speed the engine idles at (fuel depends on power only)")
-    max_speed_radps: Pos
-    idle_fuel_rate_gps: NonNeg | None = None
-    fuel: Literal["gasoline", "diesel", "custom"] = "gasoline"
-    lhv_jpkg: Pos | None = None
-    density_kgpl: Pos | None = None
-    co2_gpg: Pos | None = Field(None, description="g CO2 per g fuel")
-    stop_at_standstill: bool = False
-    inertia_kgm2: NonNeg = 0.0
-
-    @model_validator(mode="after")
-    def _check(self):
+        if self.idle_fuel_rate_gps is not None and self.idle_fuel_power_w is not None:
+            raise ValueError("give idle_fuel_rate_gps or idle_fuel_power_w, not both")
+        if self.fuel_cut_torque_nm is not None and not self.fuel_cut:
+            raise ValueError("fuel_cut_torque_nm needs fuel_cut = true")
         if self.fuel == "custom" and None in (self.lhv_jpkg, self.density_kgpl, self.co2_gpg):
             raise ValueError("fuel = 'custom' needs lhv_jpkg, density_kgpl and co2_gpg")
         return self

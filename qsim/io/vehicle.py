@@ -381,13 +381,16 @@ def _engine(e: schema.Engine | schema.EnginePowerFraction, base: Path) -> Engine
     elif e.peak_power_w is not None:
         scale = e.peak_power_w / (tmax * ew).max()
     lhv, dens, co2 = FUELS.get(e.fuel, (None, None, None))
+    lhv = e.lhv_jpkg or lhv
+    idle_rate = e.idle_fuel_rate_gps if e.idle_fuel_power_w is None else e.idle_fuel_power_w / lhv * 1e3
     return EngineParams(
         fuel_map=fuel_map, max_torque=max_torque, closed_throttle_torque=closed_throttle,
         idle_speed_radps=e.idle_speed_radps, max_speed_radps=e.max_speed_radps or float(ew[-1]),
-        lhv_jpkg=e.lhv_jpkg or lhv, density_kgpl=e.density_kgpl or dens, co2_gpg=e.co2_gpg or co2,
-        torque_scale=scale, idle_fuel_rate_gps=e.idle_fuel_rate_gps, fuel_cut=e.fuel_cut,
+        lhv_jpkg=lhv, density_kgpl=e.density_kgpl or dens, co2_gpg=e.co2_gpg or co2,
+        torque_scale=scale, idle_fuel_rate_gps=idle_rate, fuel_cut=e.fuel_cut,
         launch_speed_radps=e.launch_speed_radps,
-        stop_at_standstill=e.stop_at_standstill)
+        stop_at_standstill=e.stop_at_standstill, cut_torque_nm=e.fuel_cut_torque_nm,
+        extra_fuel_power_w=e.accessory_fuel_power_w)
 
 
 def _genset(g: schema.Genset, engine: EngineParams, generator: MotorParams):

@@ -21,6 +21,12 @@ Operating modes per interval:
 * idle: clutch open, ``ω = ω_idle``, ``T`` = accessory torque, fuel from the map (or a given idle rate);
 * off: at standstill when ``stop_at_standstill`` is set (start–stop): no fuel, no torque.
 
+The QSS Toolbox's conventions as options: ``cut_torque_nm`` cuts the fuel wherever the clutch is
+closed and ``T`` is below it (in place of the cut-off at the drag torque and the shared firing), an
+idle fuel given as a power (``engine.idle_fuel_power_w``, built into ``idle_fuel_rate_gps``), and
+``extra_fuel_power_w``, the accessories as a fuel power added while the engine runs (on the engine's
+loss line).
+
 Scaling to another size follows ADVISOR: ``ṁ_s(ω, T) = s·ṁ(ω, T/s)``, envelope × s.
 """
 
@@ -65,6 +71,10 @@ class EngineParams:
     #: the power_fraction model (:func:`power_fraction_engine`): efficiency over ``P/P_max``, W
     efficiency_curve: Curve | None = None
     max_power_w: float = np.inf
+    #: the QSS Toolbox's conventions: fuel cut wherever the clutch is closed and the torque is below
+    #: this (unscaled; None: the cut-off at the drag torque), and a fuel power added while running, W
+    cut_torque_nm: float | None = None
+    extra_fuel_power_w: float = 0.0
     #: the envelope curves share the fuel map's speed axis (set by __post_init__; the kernels read it)
     _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
     #: the torque tolerance of "at zero torque" and "at the drag torque", unscaled: TOL × the peak torque
@@ -228,8 +238,12 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
     rate = fuel_rate(p, speed, torque, cells=cells)
     if p.idle_fuel_rate_gps is not None:
         rate = np.where(idling, p.idle_fuel_rate_gps, rate)
-    if p.fuel_cut:
+    if p.cut_torque_nm is not None:  # (QSS: a torque threshold instead of the drag)
+        rate = np.where((torque < p.cut_torque_nm * p.torque_scale) & ~idling, 0.0, rate)
+    elif p.fuel_cut:
         rate = _overrun_fuel_rate(p, speed, torque, idling, rate, cells)
+    if p.extra_fuel_power_w:  # (QSS: the accessories as a fuel power, while the engine runs)
+        rate = rate + p.extra_fuel_power_w / p.lhv_jpkg * 1e3
     if p.stop_at_standstill:
         rate = np.where(off, 0.0, rate)
     fuel_power = rate * 1e-3 * p.lhv_jpkg

@@ -105,3 +105,49 @@ def test_accessories_while_braking(tmp_path, while_braking):
     assert np.all(r.flows.brakes.friction_torque_nm < 0.0)
     expected = 0.0 if while_braking == "from_braking" else 1000.0 / 0.12 / 40e6 * 1e3
     np.testing.assert_allclose(r.flows.engine.fuel_rate_gps, expected, rtol=1e-9)
+
+
+# ---------------------------------------------------------------- the QSS Toolbox's engine conventions
+
+def _willans(tmp_path, engine: dict | None = None, changes: dict | None = None) -> qsim.Vehicle:
+    from builders import conventional_file
+    return qsim.load_vehicle(conventional_file(tmp_path, {**{f"engine.{k}": v for k, v in (engine or {}).items()},
+                                                          **(changes or {})}))
+
+
+def _run(veh, t, w, idling=False, standstill=False):
+    from qsim.stages import engine as engine_stage
+    n = np.size(t)
+    return engine_stage.engine(veh.engine, np.asarray(t, dtype=float), np.asarray(w, dtype=float),
+                               np.full(n, idling), np.full(n, standstill)).fuel_rate_gps
+
+
+def test_qss_fuel_cut_below_a_torque_threshold(tmp_path):
+    """Willans engine ṁ = (T + 10)·ω/(0.4·LHV): cut below 5 N·m, fuelled at 7 N·m; idling keeps its fuel."""
+    from builders import willans_fuel_gps
+    veh = _willans(tmp_path, {"fuel_cut_torque_nm": 5.0})
+    np.testing.assert_allclose(_run(veh, [3.0, 7.0, -10.0], [200.0] * 3), [0.0, willans_fuel_gps(200.0, 7.0), 0.0],
+                               rtol=1e-12)
+    assert _run(veh, [3.0], [80.0], idling=True)[0] == pytest.approx(willans_fuel_gps(80.0, 3.0), rel=1e-12)
+    # qsim's default cuts only at the drag torque: 3 N·m is fired
+    assert _run(_willans(tmp_path), [3.0], [200.0])[0] == pytest.approx(willans_fuel_gps(200.0, 3.0), rel=1e-12)
+
+
+def test_qss_idle_fuel_given_as_a_power(tmp_path):
+    from builders import GASOLINE_LHV_JPKG
+    veh = _willans(tmp_path, {"idle_fuel_power_w": 2000.0})
+    assert veh.engine.idle_fuel_rate_gps == pytest.approx(2000.0 / GASOLINE_LHV_JPKG * 1e3, rel=1e-12)
+    assert _run(veh, [1.0], [80.0], idling=True)[0] == pytest.approx(2000.0 / GASOLINE_LHV_JPKG * 1e3, rel=1e-12)
+
+
+def test_qss_accessories_as_a_fuel_power(tmp_path):
+    """500 W of fuel power on top of the map while the engine runs; none with the engine stopped."""
+    from builders import GASOLINE_LHV_JPKG, willans_fuel_gps
+    veh = _willans(tmp_path, {"accessory_fuel_power_w": 500.0, "stop_at_standstill": True})
+    extra = 500.0 / GASOLINE_LHV_JPKG * 1e3
+    assert _run(veh, [50.0], [200.0])[0] == pytest.approx(willans_fuel_gps(200.0, 50.0) + extra, rel=1e-12)
+    assert _run(veh, [0.0], [0.0], idling=True, standstill=True)[0] == 0.0
+    # the energy audit closes: the extra fuel is on the engine's loss line
+    r = qsim.simulate(veh, cycle([0.0, 1.0, 2.0, 3.0], [0.0, 5.0, 10.0, 10.0]))
+    s = r.summary()
+    assert abs(s["balance_residual_j"]) < 1e-9 * s["throughput_j"]
