@@ -272,7 +272,7 @@ def _vehicle_arguments(veh):
     acc, br = veh.accessories, veh.brakes
     m = e.fuel_map
     if (veh.auxiliaries is not None or gb.loss_map is not None or e.efficiency_curve is not None
-            or e.cut_torque_nm is not None or e.extra_fuel_power_w
+            or e.cut_torque_nm is not None or np.any(e.extra_fuel_power_w)
             or not acc.braking_drives or fd.loss_map is not None or m.policy == "raise"
             or not _scalar(road.mass_kg, road.drag_coefficient, road.frontal_area_m2, road.rolling_coefficient,
                            road.rolling_coefficient_spm, road.coastdown_a_n, road.coastdown_b_nspm,

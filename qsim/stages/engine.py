@@ -74,7 +74,7 @@ class EngineParams:
     #: the QSS Toolbox's conventions: fuel cut wherever the clutch is closed and the torque is below
     #: this (unscaled; None: the cut-off at the drag torque), and a fuel power added while running, W
     cut_torque_nm: float | None = None
-    extra_fuel_power_w: float = 0.0
+    extra_fuel_power_w: float | F64 = 0.0
     #: the envelope curves share the fuel map's speed axis (set by __post_init__; the kernels read it)
     _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
     #: the torque tolerance of "at zero torque" and "at the drag torque", unscaled: TOL × the peak torque
@@ -242,7 +242,7 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
         rate = np.where((torque < p.cut_torque_nm * p.torque_scale) & ~idling, 0.0, rate)
     elif p.fuel_cut:
         rate = _overrun_fuel_rate(p, speed, torque, idling, rate, cells)
-    if p.extra_fuel_power_w:  # (QSS: the accessories as a fuel power, while the engine runs)
+    if np.any(p.extra_fuel_power_w):  # (QSS: the accessories as a fuel power, while the engine runs)
         rate = rate + p.extra_fuel_power_w / p.lhv_jpkg * 1e3
     if p.stop_at_standstill:
         rate = np.where(off, 0.0, rate)
