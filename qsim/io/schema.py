@@ -12,6 +12,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from qsim.io.schema_aux import Auxiliaries
+from qsim.io.schema_fastsim import EnginePowerFraction, MotorPowerFraction
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 from qsim.powertrains import registry
 from qsim.strategies.names import NAMES, THERMOSTAT
@@ -27,6 +28,9 @@ class Chassis(Strict):
     driver_mass_kg: NonNeg = Field(0.0, description="driver (and passengers) added to the test mass, kg")
     rotating_mass_kg: NonNeg | None = Field(None, description="equivalent mass of rotating parts, kg; "
                                             "default: from the wheel, driveline and machine inertias")
+    gravity_mps2: Annotated[float, Field(ge=9.7, le=9.9)] = Field(
+        9.80665, description="gravitational acceleration, m/s^2 (standard gravity; FASTSim uses 9.8, the QSS "
+        "Toolbox 9.81): rolling, grade and adhesion forces")
     driven_axle_mass_share: Annotated[float, Field(gt=0, le=1)] = Field(
         0.6, description="share of the test mass on the driven axle(s), for the adhesion limit")
 
@@ -139,7 +143,7 @@ class MotorDC(Strict):
     inertia_kgm2: NonNeg = 0.0
 
 
-Motor = Annotated[MotorMap | MotorLossModel | MotorDC, Field(discriminator="model")]
+Motor = Annotated[MotorMap | MotorLossModel | MotorDC | MotorPowerFraction, Field(discriminator="model")]
 
 
 class Engine(Strict):
@@ -159,25 +163,38 @@ class Engine(Strict):
     fuel_cut: bool = True
     stop_at_standstill: bool = False
     inertia_kgm2: NonNeg = 0.0
+    # the QSS Toolbox's engine conventions, as options
+    fuel_cut_torque_nm: float | None = Field(None, description="QSS: no fuel wherever the clutch is closed and the "
+                                             "torque is below this (instead of the cut-off at the drag torque)")
+    idle_fuel_power_w: NonNeg | None = Field(None, description="QSS: the idle fuel given as a fuel power, W")
+    accessory_fuel_power_w: NonNeg = Field(0.0, description="QSS: accessories as a fuel power added while the engine runs, W")
 
     @model_validator(mode="after")
     def _check(self):
         if self.peak_torque_nm is not None and self.peak_power_w is not None:
             raise ValueError("give peak_torque_nm or peak_power_w, not both")
+        if self.idle_fuel_rate_gps is not None and self.idle_fuel_power_w is not None:
+            raise ValueError("give idle_fuel_rate_gps or idle_fuel_power_w, not both")
+        if self.fuel_cut_torque_nm is not None and not self.fuel_cut:
+            raise ValueError("fuel_cut_torque_nm needs fuel_cut = true")
         if self.fuel == "custom" and None in (self.lhv_jpkg, self.density_kgpl, self.co2_gpg):
             raise ValueError("fuel = 'custom' needs lhv_jpkg, density_kgpl and co2_gpg")
         return self
 
 
 class Battery(Strict):
-    model: Literal["rint", "rc", "kibam"] = Field("rint", description="rint: internal resistance; rc: Thevenin "
-                                                  "with RC branches; kibam: kinetic two-well model")
+    model: Literal["rint", "rc", "kibam", "constant_efficiency"] = Field(
+        "rint", description="rint: internal resistance; rc: Thevenin with RC branches; kibam: kinetic two-well "
+        "model; constant_efficiency: stored energy and one constant one-way efficiency (FASTSim)")
+    energy_capacity_j: Pos | None = Field(None, description="constant_efficiency: energy between SOC 0 and 1, J")
+    efficiency: Eff | None = Field(None, description="constant_efficiency: one-way efficiency (round trip its square)")
+    nominal_voltage_v: Pos = Field(360.0, description="constant_efficiency: the voltage currents are reported at")
     rc_r_ohm: list[Pos] | None = Field(None, description="rc: branch resistances per cell, ohm")
     rc_tau_s: list[Pos] | None = Field(None, description="rc: branch time constants, s")
     kibam_c: Annotated[float, Field(gt=0, le=1)] | None = Field(None, description="kibam: available-well fraction")
     kibam_k_per_s: Pos | None = Field(None, description="kibam: rate constant k (Manwell & McGowan), 1/s")
-    cell: str = Field(description="bundled name or path: temperature_c,soc,ocv_v,r_discharge_ohm,r_charge_ohm,capacity_ah,coulombic_efficiency")
-    cells_series: Annotated[int, Field(ge=1)]
+    cell: str | None = Field(None, description="bundled name or path: temperature_c,soc,ocv_v,r_discharge_ohm,r_charge_ohm,capacity_ah,coulombic_efficiency")
+    cells_series: Annotated[int, Field(ge=1)] = 1
     cells_parallel: Annotated[int, Field(ge=1)] = 1
     capacity_ah: Pos | None = Field(None, description="per cell; default from the table")
     coulombic_efficiency: Eff | None = None
@@ -204,6 +221,15 @@ class Battery(Strict):
                 raise ValueError("model = 'kibam' needs kibam_c and kibam_k_per_s")
         elif self.kibam_c is not None or self.kibam_k_per_s is not None:
             raise ValueError("kibam_c and kibam_k_per_s apply only to model = 'kibam'")
+        constant = self.model == "constant_efficiency"
+        if constant and (self.energy_capacity_j is None or self.efficiency is None):
+            raise ValueError("model = 'constant_efficiency' needs energy_capacity_j and efficiency")
+        if not constant and (self.energy_capacity_j is not None or self.efficiency is not None):
+            raise ValueError("energy_capacity_j and efficiency apply only to model = 'constant_efficiency'")
+        if not constant and self.cell is None:
+            raise ValueError(f"model = '{self.model}' needs cell (and cells_series)")
+        if constant and self.cell is not None:
+            raise ValueError("model = 'constant_efficiency' takes no cell table")
         if self.soc_min >= self.soc_max:
             raise ValueError(f"soc_min ({self.soc_min}) must be below soc_max ({self.soc_max})")
         if not self.soc_min <= self.soc_init <= self.soc_max:
@@ -222,6 +248,9 @@ class Accessories(Strict):
     electrical_power_w: NonNeg = 0.0
     mechanical_power_w: NonNeg = 0.0
     alternator_efficiency: Eff = 1.0
+    while_braking: Literal["from_braking", "from_fuel"] = Field(
+        "from_braking", description="a conventional car's engine-driven accessories while braking: driven by "
+        "the braking (the engine at cut-off), or by the fired engine as FASTSim does")
 
 
 class Charger(Strict):
@@ -394,7 +423,7 @@ class VehicleSpec(Strict):
     final_drive: FinalDrive
     gearbox: Gearbox | None = None
     motor: Motor | None = None
-    engine: Engine | None = None
+    engine: Annotated[Engine | EnginePowerFraction, Field(discriminator="model")] | None = None
     battery: Battery | None = None
     brakes: Brakes = Brakes()
     accessories: Accessories = Accessories()

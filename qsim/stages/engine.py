@@ -21,6 +21,12 @@ Operating modes per interval:
 * idle: clutch open, ``ω = ω_idle``, ``T`` = accessory torque, fuel from the map (or a given idle rate);
 * off: at standstill when ``stop_at_standstill`` is set (start–stop): no fuel, no torque.
 
+The QSS Toolbox's conventions as options: ``cut_torque_nm`` cuts the fuel wherever the clutch is
+closed and ``T`` is below it (in place of the cut-off at the drag torque and the shared firing), an
+idle fuel given as a power (``engine.idle_fuel_power_w``, built into ``idle_fuel_rate_gps``), and
+``extra_fuel_power_w``, the accessories as a fuel power added while the engine runs (on the engine's
+loss line).
+
 Scaling to another size follows ADVISOR: ``ṁ_s(ω, T) = s·ṁ(ω, T/s)``, envelope × s.
 """
 
@@ -63,14 +69,25 @@ class EngineParams:
     launch_speed_radps: float | None = None
     fuel_cut: bool = True
     stop_at_standstill: bool = False
+    #: the power_fraction model (:func:`power_fraction_engine`): efficiency over ``P/P_max``, W
+    efficiency_curve: Curve | None = None
+    max_power_w: float = np.inf
+    #: the QSS Toolbox's conventions: fuel cut wherever the clutch is closed and the torque is below
+    #: this (unscaled; None: the cut-off at the drag torque), and a fuel power added while running, W
+    cut_torque_nm: float | None = None
+    extra_fuel_power_w: float | F64 = 0.0
     #: the envelope curves share the fuel map's speed axis (set by __post_init__; the kernels read it)
     _shared_speed_axis: bool = field(init=False, repr=False, compare=False)
+    #: the torque tolerance of "at zero torque" and "at the drag torque", unscaled: TOL × the peak torque
+    _torque_tol_nm: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         # the envelope curves usually share the fuel map's speed axis (ADVISOR's do): then the engine
         # speeds are located on it once per evaluation, not three times (:func:`engine`)
         shared = self.max_torque.shares_axis(self.fuel_map) and self.closed_throttle_torque.shares_axis(self.fuel_map)
         object.__setattr__(self, "_shared_speed_axis", shared)
+        peak = float(np.max(np.abs(np.asarray(self.max_torque.y, dtype=float)), initial=1.0))
+        object.__setattr__(self, "_torque_tol_nm", TOL * peak)
 
 
 @dataclass(frozen=True)
@@ -97,12 +114,14 @@ def scaled_fuel_rate(scale: FloatOrArray, value: FloatOrArray) -> FloatOrArray:
 
 
 @formula
-def fuel_cut_off(rate: FloatOrArray, torque: FloatOrArray, drag: FloatOrArray,
-                 idling: BoolOrArray) -> tuple[FloatOrArray, BoolOrArray]:
+def fuel_cut_off(rate: FloatOrArray, torque: FloatOrArray, drag: FloatOrArray, idling: BoolOrArray,
+                 tol: FloatOrArray) -> tuple[FloatOrArray, BoolOrArray]:
     """(fuel rate with cut-off at the drag torque — none there, to round-off of the chain's sums —,
-    and whether the torque lies in the band between the drag and zero, where :func:`shared_firing` applies)."""
-    overrun = (torque <= 0.0) & np.logical_not(idling)
-    cut = overrun & (torque <= drag * (1.0 - TOL) + TOL)
+    and whether the torque lies in the band between the drag and zero, where :func:`shared_firing` applies).
+    ``tol``: the torque tolerance, scaled to the engine (:func:`torque_tolerance`): a torque of round-off
+    size above zero (a map without motoring data, drag 0: the chain's sums give ±2e-16) is overrun."""
+    overrun = (torque <= tol) & np.logical_not(idling)
+    cut = overrun & (torque <= drag * (1.0 - TOL) + tol)
     return select(cut, 0.0, rate), overrun & np.logical_not(cut)
 
 
@@ -131,6 +150,11 @@ def engine_braking(drag: FloatOrArray, shaft_load_w: FloatOrArray, speed: FloatO
     return select(closed, drag - shaft_load_w / select(closed, speed, 1.0), 0.0)
 
 
+def torque_tolerance(p: EngineParams) -> float | F64:
+    """The tolerance of the overrun and cut-off tests: :data:`TOL` × the engine's peak torque (N·m)."""
+    return p._torque_tol_nm * p.torque_scale
+
+
 def drag_torque(p: EngineParams, speed_radps: F64, cells: XCells | None = None) -> F64:
     """Closed-throttle (motoring) drag torque, ≤ 0 (``cells``: the speeds located, :func:`engine`)."""
     curve = p.closed_throttle_torque
@@ -146,11 +170,38 @@ def braking_torque(p: EngineParams, speed_radps: F64, closed: NDArray[np.bool_],
                                  speed_radps, closed))
 
 
+def power_fraction_engine(curve: Curve, max_power_w: float, idle_speed_radps: float, max_speed_radps: float, *,
+                          lhv_jpkg: float, density_kgpl: float, co2_gpg: float, idle_fuel_rate_gps: float | None = None,
+                          stop_at_standstill: bool = False) -> EngineParams:
+    """An engine of efficiency ``η(P/P_max)`` over its output-power fraction (FASTSim's fuel converter):
+    fuel power ``P/η`` for ``P = T·ω > 0`` at any speed, none for ``P ≤ 0``; no closed-throttle drag;
+    the torque envelope ``P_max/ω`` on a speed grid from idle (its fuel map, on the same grid, only
+    keeps the map-based helpers working: :func:`fuel_rate` uses the curve)."""
+    w = np.geomspace(idle_speed_radps, max_speed_radps, 400)
+    t_max = max_power_w / w
+    t = np.array([0.0, float(t_max.max())])
+    ww, tt = np.meshgrid(w, t, indexing="ij")
+    p = ww * tt
+    fuel = p / np.interp(p / max_power_w, curve.x, curve.y) / lhv_jpkg * 1e3
+    return EngineParams(fuel_map=Map2D(w, t, fuel, z_name="fuel_rate_gps", source=curve.source),
+                        max_torque=Curve(w, t_max), closed_throttle_torque=Curve(w, np.zeros_like(w)),
+                        idle_speed_radps=idle_speed_radps, max_speed_radps=max_speed_radps, lhv_jpkg=lhv_jpkg,
+                        density_kgpl=density_kgpl, co2_gpg=co2_gpg, idle_fuel_rate_gps=idle_fuel_rate_gps,
+                        fuel_cut=True, stop_at_standstill=stop_at_standstill, efficiency_curve=curve,
+                        max_power_w=max_power_w)
+
+
 def fuel_rate(p: EngineParams, speed_radps: F64, torque_nm: F64, scale: float | F64 | None = None,
               cells: XCells | None = None) -> F64:
     """Fuel rate in g/s at the operating points (no mode logic); ``scale``: the torque scale of
     those points where they are a subset of the engine's variants (default ``p.torque_scale``);
-    ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`)."""
+    ``cells``: the speeds already located on the map's speed axis (:meth:`Map2D.locate_x`).
+    A ``power_fraction`` engine: ``T·ω/η(T·ω/P_max)/LHV`` (none for ``T·ω ≤ 0``)."""
+    if p.efficiency_curve is not None:
+        power = np.asarray(torque_nm * speed_radps, dtype=float) * (1.0 / p.torque_scale)
+        eta = p.efficiency_curve(np.clip(power / p.max_power_w, 0.0, 1.0))
+        rate: F64 = np.where(power > 0.0, power / eta, 0.0) * (1e3 / p.lhv_jpkg) * p.torque_scale
+        return rate
     s = p.torque_scale if scale is None else scale
     m = p.fuel_map
     t = torque_nm if ndim_of(s) == 0 and s == 1.0 else torque_nm / s  # (T/1 is T: skip the pass)
@@ -163,7 +214,7 @@ def _overrun_fuel_rate(p: EngineParams, speed: F64, torque: F64, idling: NDArray
     (the map continued below its lowest torque) and sharing the interval between cut-off and firing
     at zero torque, ``ṁ(ω, 0)·(T - T_drag)/(-T_drag)``, so the fuel rate is continuous in ``T``."""
     drag = drag_torque(p, speed, cells)
-    cut, in_band = fuel_cut_off(rate, torque, drag, idling)
+    cut, in_band = fuel_cut_off(rate, torque, drag, idling, torque_tolerance(p))
     rate, band = arrays(cut), masks(in_band)
     if band.any():  # (a few passes over every point: cheaper than gathering the band's points)
         m = p.fuel_map
@@ -188,8 +239,12 @@ def engine(p: EngineParams, torque_nm: F64, speed_radps: F64, idling: NDArray[np
     rate = fuel_rate(p, speed, torque, cells=cells)
     if p.idle_fuel_rate_gps is not None:
         rate = np.where(idling, p.idle_fuel_rate_gps, rate)
-    if p.fuel_cut:
+    if p.cut_torque_nm is not None:  # (QSS: a torque threshold instead of the drag)
+        rate = np.where((torque < p.cut_torque_nm * p.torque_scale) & ~idling, 0.0, rate)
+    elif p.fuel_cut:
         rate = _overrun_fuel_rate(p, speed, torque, idling, rate, cells)
+    if np.any(p.extra_fuel_power_w):  # (QSS: the accessories as a fuel power, while the engine runs)
+        rate = rate + p.extra_fuel_power_w / p.lhv_jpkg * 1e3
     if p.stop_at_standstill:
         rate = np.where(off, 0.0, rate)
     fuel_power = rate * 1e-3 * p.lhv_jpkg
