@@ -139,15 +139,24 @@ def _with(options):
                    "--sample normal(mu,sigma) / uniform(a,b). Repeat for several keys.")
 @click.option("--grid", "combine", flag_value="grid", help="Every combination of the values (default).")
 @click.option("--zip", "combine", flag_value="zip", help="The i-th value of every key together.")
-@click.option("--sample", type=click.IntRange(1), metavar="N", help="N variants by Latin hypercube sampling.")
+@click.option("--sample", type=click.IntRange(1), metavar="N", help="N variants by Latin hypercube sampling "
+              "(or --sampler).")
+@click.option("--sampler", type=click.Choice(["lhs", "sobol", "halton"]), help="With --sample: lhs (Latin "
+              "hypercube, default), sobol or halton (scrambled low-discrepancy sequences, seeded).")
 @click.option("--seed", type=int, help="Seed of --sample (default 0).")
 @click.option("--sweep-file", type=click.Path(dir_okay=False), help="Read the sweep from a TOML file "
               "(vehicle, cycles, combine, samples, seed, [set]); arguments and options given here override it.")
-@click.option("--output", "-o", type=click.Path(), help="Result dataset (a folder of Parquet parts).")
+@click.option("--output", "-o", type=click.Path(), help="Result dataset (a folder of Parquet parts, partitioned "
+              "by cycle): a path or an fsspec URL (file://, s3://, gs://, abfs://).")
+@click.option("--storage-option", "storage_opts", multiple=True, metavar="KEY=VALUE",
+              help="An argument of the output URL's filesystem (e.g. endpoint_url=http://127.0.0.1:9000); "
+                   "VALUE is read as JSON when it parses. Repeat for several.")
 @click.option("--resume", is_flag=True, help="Complete the dataset at -o: run only the variants it lacks.")
 @click.option("--workers", type=click.IntRange(1), help="Local worker processes (default: the core count).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on a Dask cluster (tcp://host:8786), or 'local' for "
               "a dask.distributed LocalCluster (needs qsim[dask]).")
+@click.option("--part-size", type=click.IntRange(1), metavar="N", help="Variants per block (one task, one part "
+              "file per cycle; default: a few blocks per worker, 64…4096).")
 @click.option("--connect-timeout", type=click.FloatRange(0.1), default=10.0, show_default=True,
               help="Seconds to wait for the Dask scheduler.")
 @click.option("--build-each", is_flag=True, help="Build every variant's vehicle from the file (slower; the "
@@ -157,8 +166,8 @@ def _with(options):
               help="Print the best variants and sensitivities of a result dataset instead of running.")
 @_with(summary_options)
 @_errors
-def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers, scheduler, connect_timeout,
-          build_each, quiet, summary_path, objective, top, maximize, only_cycle, fmt):
+def sweep(args, sets, combine, sample, sampler, seed, sweep_file, output, storage_opts, resume, workers, scheduler,
+          part_size, connect_timeout, build_each, quiet, summary_path, objective, top, maximize, only_cycle, fmt):
     """Run VEHICLE over each CYCLE for every variant of the --set parameters.
 
     KEY is a dotted TOML key of the vehicle file (chassis.mass_kg, battery.cells_parallel,
@@ -204,14 +213,15 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
     mode = "sample" if sample is not None else combine or conf["mode"]
     samples = sample if sample is not None else conf["samples"] if mode == "sample" else None
     spec = SweepSpec(vehicle=vehicle, cycles=cycles, params=tuple(params.values()), mode=mode, samples=samples,
-                     seed=seed if seed is not None else conf["seed"])
+                     seed=seed if seed is not None else conf["seed"],
+                     sampler=sampler or conf.get("sampler", "lhs"))
     from qsim.core.cycle import load_cycle
 
     duration = sum(load_cycle(c).duration_s for c in cycles) if cycles else 0.0
     bar, update = _progress(quiet, f"{vehicle} × {', '.join(cycles)}", duration)
     t0 = time.perf_counter()
     kw = {"resume": resume, "workers": workers, "scheduler": scheduler, "connect_timeout_s": connect_timeout,
-          "build_each": build_each}
+          "build_each": build_each, "part_size": part_size, "storage_options": _storage_options(storage_opts)}
     try:
         rep = run_sweep(spec, output, progress=update, **kw)
     finally:
@@ -230,6 +240,23 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
                        f"vehicles: {rep.mode}; battery solver: {solver})", err=True)
     if rep.n_failed:
         click.echo(f"Warning: {rep.n_failed} variant(s) failed; see the error column", err=True)
+
+
+def _storage_options(items) -> dict:
+    import json
+
+    from qsim.sweeps.spec import SweepError
+
+    out = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise SweepError(f"--storage-option needs KEY=VALUE (got {item!r})", fix="e.g. endpoint_url=http://host:9000")
+        try:
+            out[key.strip()] = json.loads(value)
+        except ValueError:
+            out[key.strip()] = value
+    return out
 
 
 @click.command()

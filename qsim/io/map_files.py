@@ -125,6 +125,10 @@ def cell_table(path: str, mtime: float, temperature_c: float) -> CellTable:
                      coulombic_efficiency=float(mix("coulombic_efficiency").mean()), source=path)
 
 
+#: The last part of every vehicle-file key that names a map or table file (each ``file_ref`` call's key).
+FILE_KEYS = ("efficiency_map", "envelope", "loss_map", "fuel_map", "cell")
+
+
 def file_ref(ref: str, base: Path, key: str) -> tuple[str, float]:
     try:
         return locate(ref, "maps", base_dir=base)

@@ -60,8 +60,15 @@ def locate(name_or_path: str | Path, kind: str, base_dir: Path | str | None = No
     candidates = [p]
     if base_dir is not None and not os.path.isabs(p):
         candidates.insert(0, os.path.join(base_dir, p))
-    if "/" not in text and "\\" not in text:
+    bundled = "/" not in text and "\\" not in text
+    if bundled:
         candidates.append(os.path.join(_data_dir_str(kind), text + KINDS[kind]))
+    if _OVERLAY:  # a sweep worker: the files the sweep's client resolved, shipped with its plan
+        for c in [*(str(Path(c)) for c in candidates[:len(candidates) - bundled]),
+                  *([f"{kind}:{text}"] if bundled else [])]:
+            here = _OVERLAY.get(c)
+            if here is not None:
+                return here, os.stat(here).st_mtime
     for c in candidates:
         try:
             st = os.stat(c)
@@ -75,6 +82,21 @@ def locate(name_or_path: str | Path, kind: str, base_dir: Path | str | None = No
     shown = ", ".join(names) if len(names) <= 25 else ", ".join(names[:25]) + ", …"
     fix = (hint + " " if hint else "") + f"give a path to a file or one of the bundled {kind}: {shown}"
     raise QsimError(f"no such file or bundled {singular} '{text}'", file=text, fix=fix)
+
+
+#: A client's file path (as :func:`locate` found it there; ``kind:name`` for a bundled name) → this
+#: process's copy of that file (:mod:`qsim.sweeps.files`, on the workers of a sweep).
+_OVERLAY: dict[str, str] = {}
+
+
+def install_overlay(mapping: dict[str, str]) -> None:
+    """Make :func:`locate` give ``mapping[path]`` for a reference that resolved to ``path`` elsewhere."""
+    _OVERLAY.update(mapping)
+
+
+def is_bundled(path: str, kind: str) -> bool:
+    """Whether ``path`` (as :func:`locate` gives it) is one of the bundled ``kind`` files."""
+    return os.path.dirname(path) == _data_dir_str(kind)
 
 
 @cache

@@ -19,17 +19,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 
 from qsim.core.cycle import Cycle
 from qsim.core.units import unit_of
-from qsim.io.output import atomic_write
 from qsim.io.vehicle import Vehicle
 from qsim.sweeps.spec import SweepError, SweepSpec
+from qsim.sweeps.storage import Location
 from qsim.sweeps.summaries import summary_columns
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: parts written by the workers, partitioned by cycle (hive layout)
 MANIFEST = "_sweep.json"
 PART_RE = re.compile(r"^part-(\d{9})-(\d{9})\.parquet$")
 
@@ -44,6 +45,7 @@ def fingerprint(spec: SweepSpec, vehicle: Vehicle, cycles: Sequence[Cycle]) -> d
         "mode": spec.mode,
         "samples": spec.samples,
         "seed": spec.seed if spec.mode == "sample" else None,
+        "sampler": spec.sampler if spec.mode == "sample" else None,
     }
 
 
@@ -85,23 +87,44 @@ def units(keys: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def partition(cycle: str) -> str:
+    """A cycle's folder in the hive layout (``cycle=<name>``, the name URI-escaped as pyarrow does)."""
+    return f"cycle={quote(cycle, safe='')}"
+
+
 @dataclass
 class Dataset:
-    """A sweep's output folder."""
+    """A sweep's output location and its manifest.
 
-    path: Path
+    Layout (hive partitioning by cycle, which ``pyarrow.dataset``, pandas, polars and DuckDB read
+    as one table with a ``cycle`` column)::
+
+        _sweep.json
+        cycle=udds/part-000000000-000000064.parquet    # variants 0…63 on UDDS
+        cycle=hwfet/part-000000000-000000064.parquet
+    """
+
+    location: Location
     manifest: dict[str, Any]
 
-    def part_path(self, lo: int, hi: int) -> Path:
-        return self.path / f"part-{lo:09d}-{hi:09d}.parquet"
+    @property
+    def cycles(self) -> list[str]:
+        return [c["name"] for c in self.manifest["cycles"]]
 
-    def done_blocks(self) -> set[tuple[int, int]]:
-        out = set()
-        for f in self.path.iterdir():
-            m = PART_RE.match(f.name)
-            if m and f.is_file():
-                out.add((int(m.group(1)), int(m.group(2))))
-        return out
+    def part_name(self, cycle: str, lo: int, hi: int) -> str:
+        return f"{partition(cycle)}/part-{lo:09d}-{hi:09d}.parquet"
+
+    def done_blocks(self, files: list[str] | None = None) -> set[tuple[int, int]]:
+        """The blocks whose part is at the location for every cycle (one listing of the location)."""
+        files = self.location.list_files() if files is None else files
+        seen: dict[tuple[int, int], set[str]] = {}
+        for f in files:
+            folder, _, name = f.rpartition("/")
+            m = PART_RE.match(name)
+            if m and folder.startswith("cycle="):
+                seen.setdefault((int(m.group(1)), int(m.group(2))), set()).add(folder)
+        want = {partition(c) for c in self.cycles}
+        return {b for b, got in seen.items() if want <= got}
 
     def blocks(self) -> list[tuple[int, int]]:
         n, size = self.manifest["n_variants"], self.manifest["part_size"]
@@ -112,59 +135,59 @@ class Dataset:
         return [b for b in self.blocks() if b not in done]
 
 
-def read_manifest(path: Path) -> dict[str, Any]:
-    label = str(path)
-    mf = path / MANIFEST
-    if not path.is_dir() or not mf.is_file():
+def read_manifest(location: Location) -> dict[str, Any]:
+    label = location.url
+    if not location.exists(MANIFEST):
         raise SweepError("not a qsim sweep dataset (no _sweep.json)", file=label,
                          fix="give a folder written by 'qsim sweep -o'")
+    mf = location.join(MANIFEST)
     try:
-        data = json.loads(mf.read_text(encoding="utf-8"))
+        data = json.loads(location.read_text(MANIFEST))
     except (OSError, ValueError, UnicodeDecodeError) as exc:
-        raise SweepError(f"unreadable sweep manifest ({type(exc).__name__})", file=str(mf)) from None
+        raise SweepError(f"unreadable sweep manifest ({type(exc).__name__})", file=mf) from None
     if not isinstance(data, dict) or data.get("qsim_kind") != "sweep":
-        raise SweepError("not a qsim sweep manifest", file=str(mf), fix="give a folder written by 'qsim sweep -o'")
+        raise SweepError("not a qsim sweep manifest", file=mf, fix="give a folder written by 'qsim sweep -o'")
     return data
 
 
 def _differs(old: dict[str, Any], new: dict[str, Any]) -> str:
     names = {"vehicle_sha256": "the vehicle file", "cycles": "the cycles", "params": "the --set parameters",
              "mode": "the combination", "samples": "the number of samples", "seed": "the seed",
-             "format_version": "the dataset format"}
+             "sampler": "the sampler", "format_version": "the dataset format"}
     diff = [names.get(k, k) for k in names if old.get(k) != new.get(k)]
     return ", ".join(diff) or "its definition"
 
 
-def open_dataset(path: str | Path, fp: dict[str, Any], resume: bool, manifest: dict[str, Any]) -> Dataset:
-    """Create the output folder, or (``resume``) reopen one written by the same sweep."""
-    path = Path(path)
-    label = str(path)
-    if path.exists():
+def open_dataset(output: str | Path | Location, fp: dict[str, Any], resume: bool,
+                 manifest: dict[str, Any]) -> Dataset:
+    """Create the output location, or (``resume``) reopen one written by the same sweep."""
+    loc = output if isinstance(output, Location) else Location(str(output))
+    label = loc.url
+    if loc.exists():
         if not resume:
             raise SweepError("output already exists", file=label,
                              fix="give --resume to complete it, or choose another -o")
-        old = read_manifest(path)
+        old = read_manifest(loc)
         if old.get("fingerprint") != manifest["fingerprint"]:
             what = _differs(old.get("sweep_fingerprint", {}), fp)
             raise SweepError(f"holds the results of another sweep ({what} differ)", file=label,
                              fix="resume with the same vehicle, cycles and --set specs, or choose another -o")
-        for f in path.iterdir():  # temporary files of parts a killed run was writing
-            if f.name.startswith(".part-") and f.name.endswith(".tmp"):
-                try:
-                    f.unlink()
-                except OSError:
-                    pass
-        return Dataset(path, old)
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
+        for f in loc.list_files():  # temporary files of parts a killed run was writing
+            name = f.rpartition("/")[2]
+            if name.startswith(".part-") and name.endswith(".tmp"):
+                loc.remove(f)
+        return Dataset(loc, old)
+    if not loc.parent_exists():
         raise SweepError("output folder's parent does not exist", file=label, fix="create it first")
     try:
-        path.mkdir()
+        loc.makedirs()
+        for c in manifest["cycles"]:
+            loc.makedirs(partition(c["name"]))
     except OSError as exc:
         raise SweepError(f"cannot create the output folder ({exc.strerror})", file=label) from None
-    atomic_write(path / MANIFEST, lambda fh: fh.write(json.dumps(manifest, indent=1, default=str)), mode="w")
-    return Dataset(path, manifest)
-
+    text = json.dumps(manifest, indent=1, default=str)
+    loc.write(MANIFEST, lambda fh: fh.write(text.encode("utf-8")))
+    return Dataset(loc, manifest)
 
 
 def to_table(block: dict[str, Any], schema, meta: dict[str, str]):
@@ -186,21 +209,36 @@ def to_table(block: dict[str, Any], schema, meta: dict[str, str]):
         {k.encode(): v.encode() for k, v in meta.items()})
 
 
-def write_part(ds: Dataset, lo: int, hi: int, table) -> Path:
+def write_block(ds: Dataset, lo: int, hi: int, block: dict[str, Any], schema, meta: dict[str, str]) -> None:
+    """Write the rows of variants ``lo:hi`` (variant-major, then cycle) as one part per cycle."""
     import pyarrow.parquet as pq
 
-    path = ds.part_path(lo, hi)
-    atomic_write(path, lambda fh: pq.write_table(table, fh))
-    return path
+    table = to_table(block, schema, meta)
+    nc = len(ds.cycles)
+    for ci, cycle in enumerate(ds.cycles):
+        part = table.take(np.arange(ci, table.num_rows, nc)).drop_columns(["cycle"])
+        ds.location.write(ds.part_name(cycle, lo, hi), lambda fh, t=part: pq.write_table(t, fh))
 
 
-def read_results(path: str | Path):
-    """The dataset as one pyarrow table and its manifest."""
-    import pyarrow.parquet as pq
+def read_results(path: str | Path | Location, options: dict[str, Any] | None = None):
+    """The dataset as one pyarrow table (rows by variant, then cycle as the sweep gave them) and
+    its manifest."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.dataset as pds
 
-    p = Path(path)
-    manifest = read_manifest(p)
-    parts = sorted(f for f in p.iterdir() if PART_RE.match(f.name))
-    if not parts:
-        raise SweepError("the sweep dataset has no results yet", file=str(p), fix="run or --resume the sweep")
-    return pq.read_table(p), manifest
+    loc = path if isinstance(path, Location) else Location(str(path), options or {})
+    manifest = read_manifest(loc)
+    files = loc.list_files()
+    if not any(PART_RE.match(f.rpartition("/")[2]) for f in files):
+        raise SweepError("the sweep dataset has no results yet", file=loc.url, fix="run or --resume the sweep")
+    fs, root = loc.arrow()
+    part = pds.partitioning(pa.schema([("cycle", pa.string())]), flavor="hive")
+    table = pds.dataset(root, filesystem=fs, format="parquet", partitioning=part).to_table()
+    order = {c["name"]: i for i, c in enumerate(manifest["cycles"])}
+    rank = pa.array([order.get(c, len(order)) for c in table.column("cycle").to_pylist()], type=pa.int64())
+    table = table.append_column("_rank", rank)
+    table = table.take(pc.sort_indices(table, sort_keys=[("variant", "ascending"), ("_rank", "ascending")]))
+    names = [n for n in table.column_names if n not in ("_rank", "cycle")]
+    table = table.select(names[:1] + ["cycle"] + names[1:])  # (the columns in the order a part had them)
+    return table, manifest

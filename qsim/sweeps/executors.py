@@ -1,9 +1,10 @@
 """Where a sweep's blocks of variants run: in this process, a local process pool, or Dask.
 
-Every executor runs the same function on the same blocks — ``fn(ctx, lo, hi)`` returns the rows
-of variants ``lo:hi`` as columns — and yields ``((lo, hi), result)`` as blocks finish (in any
-order); the caller writes each result to its own part file. The context ``ctx`` (plan, variant
-table, cycles) is sent to each worker once. Results do not depend on the executor: a block is
+Every executor runs the same function on the same blocks — ``fn(ctx, lo, hi, rows)`` runs the
+variants ``lo:hi`` and writes their parts to the output location (:func:`qsim.sweeps.sweep.write_block_task`)
+— and yields ``((lo, hi), result)`` as blocks finish (in any order), the result being the block's
+counts. The context ``ctx`` (plan, design, cycles, map files, output location) is sent to each
+worker once; a task carries its bounds and, for a Latin hypercube, its rows. Results do not depend on the executor: a block is
 always evaluated by the same code, so the pool and Dask give the in-process numbers exactly.
 
 * :class:`InProcess` — sequential, no start-up cost (used for one block or ``workers=1``).
@@ -12,8 +13,10 @@ always evaluated by the same code, so the pool and Dask give the in-process numb
   process imports qsim once).
 * :class:`Dask` — a ``dask.distributed`` cluster: ``"local"`` starts a ``LocalCluster`` of
   ``workers`` single-threaded processes; any other value is a scheduler address
-  (``tcp://host:8786``). The workers need qsim installed; vehicles built per variant (zipped and
-  sampled sweeps) also need the vehicle's map files at the same paths, or bundled map names.
+  (``tcp://host:8786``). The workers need qsim installed, and the output location reachable (an
+  fsspec URL for workers on other machines); the map files travel with the plan. A worker that
+  dies has its blocks run again by another (Dask reschedules them; a part is written whole or not
+  at all, under a name fixed by its block, so every row is there exactly once).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from typing import Any
 from qsim.core.errors import QsimError
 from qsim.kernels import allocator
 
-Task = tuple[int, int]
+Task = tuple[int, int, Any]  # (lo, hi, what the block's task carries: a Latin hypercube's rows, or None)
 
 
 class ExecutorError(QsimError):
@@ -38,7 +41,7 @@ class ExecutorError(QsimError):
 class Executor:
     name = "executor"
 
-    def run(self, fn: Callable[[Any, int, int], Any], ctx: Any, tasks: Sequence[Task]) -> Iterator[tuple[Task, Any]]:
+    def run(self, fn: Callable[..., Any], ctx: Any, tasks: Sequence[Task]) -> Iterator[tuple[tuple[int, int], Any]]:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -55,8 +58,8 @@ class InProcess(Executor):
     name = "in-process"
 
     def run(self, fn, ctx, tasks):
-        for lo, hi in tasks:
-            yield (lo, hi), fn(ctx, lo, hi)
+        for lo, hi, rows in tasks:
+            yield (lo, hi), fn(ctx, lo, hi, rows)
 
 
 _WORKER_CTX: Any = None
@@ -96,8 +99,8 @@ def _watch_parent(pid: int, every_s: float = 0.5) -> None:
     os._exit(1)
 
 
-def _pool_task(fn, lo: int, hi: int):
-    return fn(_WORKER_CTX, lo, hi)
+def _pool_task(fn, lo: int, hi: int, rows: Any):
+    return fn(_WORKER_CTX, lo, hi, rows)
 
 
 class Pool(Executor):
@@ -120,7 +123,7 @@ class Pool(Executor):
             mpc = mp.get_context("spawn")
         self._pool = cf.ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)) or 1, mp_context=mpc,
                                             initializer=_init_worker, initargs=(ctx, os.getpid()))
-        futures = {self._pool.submit(_pool_task, fn, lo, hi): (lo, hi) for lo, hi in tasks}
+        futures = {self._pool.submit(_pool_task, fn, lo, hi, rows): (lo, hi) for lo, hi, rows in tasks}
         try:
             for fut in cf.as_completed(futures):
                 try:
@@ -168,8 +171,11 @@ class Dask(Executor):
     def run(self, fn, ctx, tasks):
         from distributed import as_completed
 
+        # the plan (the design, the map files' bytes, the output location) once to every worker; each
+        # task carries only its block's bounds (and a Latin hypercube's rows), and sends back counts
         ctx_future = self.client.scatter(ctx, broadcast=True, hash=False)
-        futures = {self.client.submit(fn, ctx_future, lo, hi, pure=False): (lo, hi) for lo, hi in tasks}
+        futures = {self.client.submit(fn, ctx_future, lo, hi, rows, pure=False, retries=2): (lo, hi)
+                   for lo, hi, rows in tasks}
         try:
             for fut in as_completed(futures):
                 yield futures[fut], fut.result()

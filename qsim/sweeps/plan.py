@@ -13,7 +13,7 @@ composed additively, ``leaf = ref + Σ_k (probe_k - ref)`` (exact for sums such 
 Every variant's TOML dict is still checked against the schema (so invalid combinations are reported
 exactly as ``load_vehicle`` would; the checks factorise over the file's sections,
 :meth:`Plan.invalid`), and a sample of the variants (1 %, at least 16) is built from the file and
-compared with the composed leaves; any difference beyond round-off switches the sweep to building
+compared with the composed leaves (at most :data:`VERIFY_MAX`); any difference beyond round-off switches the sweep to building
 every variant (``mode = "direct"``), which is also used for zipped and sampled sweeps, whose keys
 take as many values as there are variants.
 """
@@ -29,11 +29,15 @@ from numpy.typing import NDArray
 
 from qsim.core.errors import QsimError
 from qsim.io.vehicle import Vehicle, copy_tree, load_vehicle, set_dotted, validate_spec
+from qsim.sweeps.design import Design
 from qsim.sweeps.groups import Group, group_vehicles
 from qsim.sweeps.stack import is_number, leaves, same, structure_key, unstackable, with_leaves
 
 #: Relative tolerance of the check that composed leaves equal built ones (round-off only).
 COMPOSE_RTOL = 1e-12
+#: The most variants a plan builds from the file to verify the composition (1 % of a sweep up to
+#: 200 000 variants; a composition error is systematic, a few thousand random variants find it).
+VERIFY_MAX = 2000
 
 
 def close(a: float, b: float, rtol: float = COMPOSE_RTOL) -> bool:
@@ -261,12 +265,21 @@ def _diff(ref: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
     return {p: v for p, v in other.items() if p not in ref or not same(ref[p], v)}
 
 
-def make_plan(base: Vehicle, keys: Sequence[str], values: Sequence[Sequence[Any]], codes: NDArray[np.integer],
+def make_plan(base: Vehicle, keys: Sequence[str], values: Sequence[Sequence[Any]], codes: NDArray[np.integer] | Design,
               direct: bool = False, seed: int = 0) -> Plan:
     """Decide how the variants ``codes`` of ``base`` are built (see the module docstring)."""
     keys = tuple(keys)
     values = [list(v) for v in values]
-    codes = np.asarray(codes)
+    if isinstance(codes, Design):  # (a sweep's design: its variants' codes are made row by row)
+        design = codes
+
+        def row(r: int) -> NDArray[np.integer]:
+            return design.rows([r])[0]
+    else:
+        given = np.asarray(codes)
+
+        def row(r: int) -> NDArray[np.integer]:
+            return given[r]
     n = len(codes)
     plan = Plan(base=base, keys=keys, values=values, mode="direct")
     if not keys or n == 0:
@@ -276,7 +289,7 @@ def make_plan(base: Vehicle, keys: Sequence[str], values: Sequence[Sequence[Any]
         plan.reason = "requested"
         return plan
     n_probes = sum(len(v) - 1 for v in values)
-    n_check = min(n, max(16, n // 100))
+    n_check = min(n, max(16, min(n // 100, VERIFY_MAX)))
     if n_probes + n_check > n // 2:
         plan.reason = f"{n_probes} probes and {n_check} checks for {n} variants: building each is cheaper"
         return plan
@@ -284,8 +297,8 @@ def make_plan(base: Vehicle, keys: Sequence[str], values: Sequence[Sequence[Any]
     ref = None
     for r in range(min(n, 16)):
         try:
-            ref_vehicle = load_vehicle(base, plan.overrides(codes[r]))
-            ref = tuple(int(c) for c in codes[r])
+            ref_vehicle = load_vehicle(base, plan.overrides(row(r)))
+            ref = tuple(int(c) for c in row(r))
             break
         except QsimError:
             continue
@@ -327,7 +340,7 @@ def make_plan(base: Vehicle, keys: Sequence[str], values: Sequence[Sequence[Any]
     rng = np.random.default_rng(seed)
     rows = sorted({n - 1, *rng.choice(n, size=min(n, n_check), replace=False).tolist()})
     for r in rows:
-        code = codes[r]
+        code = row(r)
         try:
             validate(base, plan.overrides(code))
         except QsimError:

@@ -27,9 +27,12 @@ from typing import Any
 import numpy as np
 
 from qsim.core.errors import QsimError, did_you_mean
+from qsim.sweeps.design import SAMPLERS, Design, latin_hypercube
 
 MODES = ("grid", "zip", "sample")
-MAX_VARIANTS = 10_000_000
+#: The most values one key's list or range may hold (the values are a list in memory; the number of
+#: variants, a product or a sample size, has no limit: blocks are made from the design).
+MAX_VALUES = 10_000_000
 
 
 class SweepError(QsimError):
@@ -168,8 +171,8 @@ def _range(key: str, start: float, stop: float, step: float) -> list[Any]:
     if count < 1:
         raise SweepError(f"--set {key}: empty range {start:g}:{stop:g}:{step:g}",
                          fix="stop must lie beyond start in the direction of step")
-    if count > MAX_VARIANTS:
-        raise SweepError(f"--set {key}: range has {count} values", fix="use a larger step")
+    if count > MAX_VALUES:
+        raise SweepError(f"--set {key}: range has {count:,} values (more than {MAX_VALUES:,})", fix="use a larger step")
     if all(isinstance(x, int) for x in (start, stop, step)):
         return [start + i * step for i in range(count)]
     return [float(start + i * step) for i in range(count)]
@@ -195,10 +198,17 @@ class SweepSpec:
     mode: str = "grid"
     samples: int | None = None
     seed: int = 0
+    sampler: str = "lhs"  # with mode "sample": "lhs" (Latin hypercube), "sobol" or "halton"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise SweepError(f"unknown combination {self.mode!r}", fix=f"use one of {', '.join(MODES)}")
+        if self.sampler not in SAMPLERS:
+            hint = did_you_mean(self.sampler, SAMPLERS)
+            raise SweepError(f"unknown sampler {self.sampler!r}",
+                             fix=(hint + " " if hint else "") + f"use one of {', '.join(SAMPLERS)}")
+        if self.sampler != "lhs" and self.mode != "sample":
+            raise SweepError(f"--sampler {self.sampler} needs --sample N", fix="add --sample 1024")
         keys = [p.key for p in self.params]
         dup = next((k for k in keys if keys.count(k) > 1), None)
         if dup:
@@ -236,43 +246,36 @@ class SweepSpec:
 
     def describe(self) -> dict[str, Any]:
         return {"vehicle": self.vehicle, "cycles": list(self.cycles), "mode": self.mode,
-                "samples": self.samples, "seed": self.seed,
+                "samples": self.samples, "seed": self.seed, "sampler": self.sampler if self.mode == "sample" else None,
                 "set": {p.key: (p.text or p.canonical()[2]) for p in self.params}}
 
 
-def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
-    """Distinct values per key and the variants as value indices, shape ``(N, K)``."""
+def make_design(spec: SweepSpec) -> Design:
+    """The sweep's variants as a :class:`~qsim.sweeps.design.Design` (blocks made on demand)."""
     n = spec.n_variants()
-    if n > MAX_VARIANTS:
-        raise SweepError(f"the sweep has {n:,} variants (more than {MAX_VARIANTS:,})",
-                         fix="use fewer values, --zip or --sample N")
-    k = len(spec.params)
-    if k == 0:
-        return [], np.zeros((1, 0), dtype=np.int64)
-    levels = [p.levels() for p in spec.params]
+    keys = spec.keys
     if spec.mode == "grid":  # (a value given twice is one value)
-        sizes = [len(v) for v, _ in levels]
-        codes = np.stack([g.ravel() for g in np.meshgrid(*[np.arange(s) for s in sizes], indexing="ij")], axis=1)
-        return [v for v, _ in levels], codes.astype(np.int64)
+        levels = [p.levels()[0] for p in spec.params]
+        return Design("grid", n, keys, tuple(tuple(v) for v in levels), (None,) * len(keys))
     if spec.mode == "zip":  # the i-th value of every key, repeated values included
-        return [v for v, _ in levels], np.array([i for _, i in levels], dtype=np.int64).T
-    rng = np.random.default_rng(spec.seed)
-    values, cols = [], []
-    for p in spec.params:
-        u = (rng.permutation(n) + rng.random(n)) / n  # one point per stratum, in random order
-        if p.kind == "normal":
-            from scipy.special import ndtri
+        levels = [p.levels() for p in spec.params]
+        cols = np.array([i for _, i in levels], dtype=np.int64).T if levels else np.zeros((n, 0), dtype=np.int64)
+        return Design("zip", n, keys, tuple(tuple(v) for v, _ in levels), (None,) * len(keys), columns=cols)
+    values = tuple(() if p.is_distribution else tuple(p.levels()[0]) for p in spec.params)
+    dists = tuple((p.kind, p.args) if p.is_distribution else None for p in spec.params)
+    if spec.sampler == "lhs":
+        return Design("lhs", n, keys, values, dists, seed=spec.seed,
+                      columns=latin_hypercube(n, len(keys), spec.seed))
+    return Design(spec.sampler, n, keys, values, dists, seed=spec.seed)
 
-            values.append([float(x) for x in p.args[0] + p.args[1] * ndtri(u)])
-            cols.append(np.arange(n))
-        elif p.kind == "uniform":
-            values.append([float(x) for x in p.args[0] + (p.args[1] - p.args[0]) * u])
-            cols.append(np.arange(n))
-        else:  # the distinct values, each as likely
-            v = p.levels()[0]
-            values.append(v)
-            cols.append(np.minimum((u * len(v)).astype(np.int64), len(v) - 1))
-    return values, np.stack(cols, axis=1).astype(np.int64)
+
+def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
+    """Distinct values per key and the variants as value indices, shape ``(N, K)``: the whole
+    table at once (small sweeps and tests; a sweep runs by blocks of :func:`make_design`)."""
+    design = make_design(spec)
+    if not spec.params:
+        return [], np.zeros((1, 0), dtype=np.int64)
+    return design.block(0, design.n)
 
 
 def load_sweep_file(path: str | Path) -> dict[str, Any]:
@@ -288,7 +291,7 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
         raise SweepError(f"cannot read the sweep file ({exc})", file=label) from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
-    known = ("vehicle", "cycles", "combine", "samples", "seed", "set")
+    known = ("vehicle", "cycles", "combine", "samples", "seed", "sampler", "set")
     for k in data:
         if k not in known:
             hint = did_you_mean(k, known)
@@ -298,7 +301,7 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
         cycles = [c.strip() for c in cycles.split(",") if c.strip()]
     out: dict[str, Any] = {"vehicle": data.get("vehicle"), "cycles": tuple(cycles),
                            "mode": data.get("combine", "grid"), "samples": data.get("samples"),
-                           "seed": int(data.get("seed", 0))}
+                           "seed": int(data.get("seed", 0)), "sampler": str(data.get("sampler", "lhs"))}
     params = []
 
     def walk(prefix: str, node: dict) -> None:

@@ -13,7 +13,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,17 +26,20 @@ from qsim.kernels import choice as kernels
 from qsim.powertrains import registry
 from qsim.sweeps.dataset import (
     FORMAT_VERSION,
+    Dataset,
     arrow_schema,
     digest,
     fingerprint,
     open_dataset,
-    to_table,
     units,
-    write_part,
+    write_block,
 )
+from qsim.sweeps.design import Design
+from qsim.sweeps.files import FileBundle, collect
 from qsim.sweeps.groups import evaluate_group
 from qsim.sweeps.plan import Plan, make_plan, overrides_raw, validate
-from qsim.sweeps.spec import SweepError, SweepSpec, variant_table
+from qsim.sweeps.spec import SweepError, SweepSpec, make_design, variant_table
+from qsim.sweeps.storage import Location
 from qsim.sweeps.summaries import empty_column, summary_columns
 
 
@@ -71,31 +74,48 @@ def check_keys(base: Vehicle, spec: SweepSpec, values: list[list[Any]]) -> None:
 
 @dataclass
 class SweepContext:
-    """Everything a worker needs to run blocks of variants (picklable, no file access needed for
-    the table mode; the direct mode builds vehicles from the base vehicle's TOML dict)."""
+    """Everything a worker needs to run, and write, blocks of variants (picklable and small: the
+    design, not the variant table; the map files' bytes, not their paths; the output location)."""
 
     plan: Plan
-    codes: np.ndarray
+    design: Design
     cycles: list[Cycle]
     chunk: int | None = None
     intervals: list = field(default_factory=list)
     kernels: str = "numpy"  # the battery solver (qsim.kernels.choice.for_sweep), the same in every worker
+    files: FileBundle | None = None
+    dataset: Dataset | None = None  # where the parts go (None: run_block's rows are returned, not written)
+    schema: Any = None
+    meta: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.intervals:
             self.intervals = [discretise(c) for c in self.cycles]
 
 
-def run_block(ctx: SweepContext, lo: int, hi: int) -> dict[str, Any]:
+def run_block(ctx: SweepContext, lo: int, hi: int, rows: np.ndarray | None = None) -> dict[str, Any]:
     """Rows (variant-major, then cycle) for the variants ``lo:hi``, as columns (with the sweep's
-    battery solver, :mod:`qsim.kernels.choice`)."""
+    battery solver, :mod:`qsim.kernels.choice`). ``rows``: what the block's task carries (a Latin
+    hypercube's rows, :meth:`Design.task_rows`)."""
+    if ctx.files is not None:
+        ctx.files.install()
     with kernels.using(ctx.kernels):
-        return _run_block(ctx, lo, hi)
+        return _run_block(ctx, lo, hi, rows)
 
 
-def _run_block(ctx: SweepContext, lo: int, hi: int) -> dict[str, Any]:
-    plan = ctx.plan
-    codes = ctx.codes[lo:hi]
+def write_block_task(ctx: SweepContext, lo: int, hi: int, rows: np.ndarray | None = None) -> dict[str, int]:
+    """A worker's task: run the variants ``lo:hi`` and write their parts to the output location;
+    only the counts go back to the client."""
+    assert ctx.dataset is not None
+    block = run_block(ctx, lo, hi, rows)
+    failed = int(block.pop("_failed_variants"))
+    write_block(ctx.dataset, lo, hi, block, ctx.schema, ctx.meta)
+    return {"failed": failed, "variants": hi - lo}
+
+
+def _run_block(ctx: SweepContext, lo: int, hi: int, rows: np.ndarray | None) -> dict[str, Any]:
+    values, codes = ctx.design.block(lo, hi, rows)
+    plan = ctx.plan if not ctx.design.per_variant else replace(ctx.plan, values=values)
     m = hi - lo
     nc = len(ctx.cycles)
     groups, build_errors = plan.build(codes)
@@ -107,17 +127,17 @@ def _run_block(ctx: SweepContext, lo: int, hi: int) -> dict[str, Any]:
     for ci, (cyc, iv) in enumerate(zip(ctx.cycles, ctx.intervals)):
         for g in groups:
             res, errs = evaluate_group(g, cyc, iv, ctx.chunk)
-            rows = np.asarray(g.index) * nc + ci
+            rows_ = np.asarray(g.index) * nc + ci
             for c in cols:
-                out[c][rows] = res[c]
+                out[c][rows_] = res[c]
             for k, text in errs.items():  # (a failed row may hold the compiled totals pass's figures)
-                errors[rows[k]] = text
+                errors[rows_[k]] = text
                 for c in cols:
-                    out[c][rows[k]] = empty_column(c, 1)[0]
+                    out[c][rows_[k]] = empty_column(c, 1)[0]
     out["variant"] = np.repeat(np.arange(lo, hi), nc)
     out["cycle"] = np.tile(np.array([c.name for c in ctx.cycles], dtype=object), m)
     for k, key in enumerate(plan.keys):
-        vals = plan.values[k]
+        vals = values[k]
         out[key] = np.repeat(np.array([vals[int(c)] for c in codes[:, k]], dtype=object), nc)
     out["error"] = errors
     out["_failed_variants"] = len({int(r) // nc for r in np.flatnonzero(errors != None)})  # elementwise
@@ -145,36 +165,59 @@ def default_part_size(n: int, workers: int) -> int:
 
 
 def prepare(spec: SweepSpec, build_each: bool = False):
-    """Load the inputs, check the keys and make the plan: (vehicle, cycles, values, codes, plan)."""
+    """Load the inputs, check the keys and make the plan: (vehicle, cycles, values, codes, plan) —
+    the whole variant table (small sweeps and tests; :func:`prepare_design` for a sweep's run)."""
+    base, cycles, _, plan = prepare_design(spec, build_each)
+    values, codes = variant_table(spec)
+    return base, cycles, values, codes, plan
+
+
+def prepare_design(spec: SweepSpec, build_each: bool = False) -> tuple[Vehicle, list[Cycle], Design, Plan]:
+    """Load the inputs, check the keys and make the plan: (vehicle, cycles, design, plan), without
+    the variant table (a design's blocks are made where they run)."""
     base = load_vehicle(spec.vehicle)
     cycles = [load_cycle(c) for c in spec.cycles]
     names = [c.name for c in cycles]
     if len(set(names)) != len(names):
         raise SweepError(f"cycle {next(n for n in names if names.count(n) > 1)!r} given twice",
                          fix="give each cycle once")
-    values, codes = variant_table(spec)
-    check_keys(base, spec, values)
-    plan = make_plan(base, spec.keys, values, codes, direct=build_each, seed=spec.seed)
-    return base, cycles, values, codes, plan
+    design = make_design(spec)
+    seen, _ = design.block(0, min(design.n, 1000))  # (a distribution key's first values)
+    check_keys(base, spec, seen)
+    if design.per_variant:  # every variant has its own value of a key: each is built from the file
+        plan = make_plan(base, spec.keys, design.values, design, direct=True, seed=spec.seed)
+        plan.reason = "a key drawn from a distribution: every variant its own value"
+    else:
+        plan = make_plan(base, spec.keys, design.values, design, direct=build_each, seed=spec.seed)
+    return base, cycles, design, plan
+
+
+def schema_values(design: Design) -> list[list[Any]]:
+    """Values that give each key's column type (a distribution key's are floats)."""
+    return [list(v) if d is None else [0.0] for v, d in zip(design.values, design.dists)]
 
 
 def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, workers: int | None = None,
               scheduler: str | None = None, executor=None, part_size: int | None = None,
               build_each: bool = False, chunk: int | None = None, connect_timeout_s: float = 10.0,
+              storage_options: dict[str, Any] | None = None,
               progress: Callable[[int, int], None] | None = None) -> SweepReport:
     """Run ``spec`` and write its dataset to ``output`` (see the module docstring).
 
-    ``workers``: local processes (default: the core count); ``scheduler``: a Dask scheduler
-    address or ``"local"`` (a :class:`dask.distributed.LocalCluster`); ``executor``: an
-    :class:`qsim.sweeps.executors.Executor` to use instead. ``progress(done, total)`` is called with the
-    number of variants finished.
+    ``output``: a local folder or an fsspec URL (``file://``, ``s3://``, ``gs://``, ``abfs://``;
+    ``storage_options`` are the filesystem's arguments, e.g. ``{"endpoint_url": …}`` for an S3 API
+    elsewhere than AWS). ``workers``: local processes (default: the core count); ``scheduler``: a
+    Dask scheduler address or ``"local"`` (a :class:`dask.distributed.LocalCluster`); ``executor``:
+    an :class:`qsim.sweeps.executors.Executor` to use instead. Each worker writes the parts of the
+    blocks it runs; the client writes the manifest and counts. ``progress(done, total)`` is called
+    with the number of variants finished.
     """
     from qsim._version import __version__
     from qsim.sweeps.executors import make_executor
 
     t0 = time.perf_counter()
-    base, cycles, values, codes, plan = prepare(spec, build_each)
-    n = len(codes)
+    base, cycles, design, plan = prepare_design(spec, build_each)
+    n = design.n
     fp = fingerprint(spec, base, cycles)
     nworkers = workers or os.cpu_count() or 1
     manifest = {
@@ -184,19 +227,19 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
         "cycles": [{"name": c.name, "sha256": c.sha256, "duration_s": c.duration_s, "distance_m": c.distance_m}
                    for c in cycles],
         "n_variants": n, "part_size": int(part_size or default_part_size(n, nworkers)),
-        "keys": list(spec.keys), "units": units(spec.keys),
+        "keys": list(spec.keys), "units": units(spec.keys), "layout": "hive: cycle=<name>/part-<lo>-<hi>.parquet",
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
+    location = Location(str(output), dict(storage_options or {}))
     # the executor is set up before the folder is created, so an unreachable scheduler leaves nothing
     own = executor is None
-    blocks_all = [(lo, min(n, lo + manifest["part_size"])) for lo in range(0, n, manifest["part_size"])]
     if own:
-        executor = make_executor(workers=workers, scheduler=scheduler, n_tasks=len(blocks_all),
-                                 timeout_s=connect_timeout_s)
+        executor = make_executor(workers=workers, scheduler=scheduler,
+                                 n_tasks=math.ceil(n / manifest["part_size"]), timeout_s=connect_timeout_s)
     try:
-        ds = open_dataset(output, fp, resume, manifest)
+        ds = open_dataset(location, fp, resume, manifest)
         todo = ds.missing()
-        schema = arrow_schema(spec.keys, values)
+        schema = arrow_schema(spec.keys, schema_values(design))
         meta = {"qsim_version": __version__, "qsim_kind": "sweep_part", "sweep_fingerprint": manifest["fingerprint"],
                 "units_json": json.dumps(manifest["units"])}
         total = sum(hi - lo for lo, hi in todo)
@@ -206,19 +249,27 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
         if progress:
             progress(0, total)
         if todo:
-            ctx = SweepContext(plan=plan, codes=codes, cycles=cycles, chunk=chunk, kernels=solver)
-            for (lo, hi), block in executor.run(run_block, ctx, todo):
-                failed += block.pop("_failed_variants")
-                write_part(ds, lo, hi, to_table(block, schema, meta))
-                done += hi - lo
+            files = collect(base.raw, base.source, spec.keys, design.values)
+            ctx = SweepContext(plan=plan, design=design.shipped(), cycles=cycles, chunk=chunk, kernels=solver,
+                               files=files, dataset=Dataset(location, _manifest_for_workers(manifest)),
+                               schema=schema, meta=meta)
+            tasks = [(lo, hi, design.task_rows(lo, hi)) for lo, hi in todo]
+            for _, result in executor.run(write_block_task, ctx, tasks):
+                failed += result["failed"]
+                done += result["variants"]
                 if progress:
                     progress(done, total)
     finally:
         if own:
             executor.close()
     elapsed = time.perf_counter() - t0
-    return SweepReport(path=Path(output), n_variants=n, n_cycles=len(cycles), n_run=done, n_failed=failed,
+    return SweepReport(path=Path(output) if location.local else Path(location.url), n_variants=n,
+                       n_cycles=len(cycles), n_run=done, n_failed=failed,
                        elapsed_s=elapsed, mode=plan.mode, plan_reason=plan.reason, executor=executor.name,
                        vehicle_seconds_per_s=done * sum(c.duration_s for c in cycles) / elapsed if elapsed > 0
                        else float("nan"), battery_solver=solver)
 
+
+def _manifest_for_workers(manifest: dict[str, Any]) -> dict[str, Any]:
+    """What a worker's :class:`Dataset` needs of the manifest (the cycles, for the part names)."""
+    return {k: manifest[k] for k in ("cycles", "n_variants", "part_size")}

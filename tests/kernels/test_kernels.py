@@ -7,7 +7,6 @@ tests/test_properties.py; here the choice is checked end to end.
 from __future__ import annotations
 
 import numpy as np
-import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
@@ -15,6 +14,7 @@ import qsim
 from qsim.cli.app import cli
 from qsim.core.errors import OptionError
 from qsim.kernels import choice as kernels
+from qsim.sweeps.dataset import read_results
 from qsim.sweeps.spec import SweepSpec, parse_set
 from qsim.sweeps.sweep import run_sweep
 
@@ -71,7 +71,7 @@ def test_a_sweep_gives_the_same_rows_with_either_solver(tmp_path, monkeypatch):
         monkeypatch.setenv("QSIM_KERNELS", m)
         rep = run_sweep(spec, tmp_path / m, workers=1)
         assert rep.battery_solver == m
-        rows[m] = pq.read_table(tmp_path / m).sort_by([("variant", "ascending"), ("cycle", "ascending")]).to_pandas()
+        rows[m] = read_results(tmp_path / m)[0].to_pandas()  # (by variant, then cycle)
     a, b = rows["numpy"], rows["numba"]
     for col in ("battery_j", "battery_terminal_j", "loss_battery_internal_j", "soc_end", "electric_wh_per_km"):
         np.testing.assert_allclose(b[col], a[col], rtol=1e-9, err_msg=col)
@@ -93,7 +93,7 @@ def test_auto_hands_the_compiled_solver_to_pool_workers(tmp_path, monkeypatch):
 
     def rows(name, **kw):
         rep = run_sweep(spec, tmp_path / name, part_size=4, **kw)
-        t = pq.read_table(tmp_path / name).sort_by([("variant", "ascending")]).to_pandas()
+        t = read_results(tmp_path / name)[0].to_pandas()
         return rep, np.array([t[c].to_numpy() for c in cols])
 
     monkeypatch.setenv("QSIM_KERNELS", "numba")

@@ -152,6 +152,12 @@ def test_sweep_file(tmp_path):
 
 
 def _sorted(table):
+    """A dataset's rows by variant and cycle (pyarrow reads the hive partition ``cycle`` as a
+    dictionary column, which does not sort: its strings do)."""
+    import pyarrow as pa
+
+    i = table.schema.get_field_index("cycle")
+    table = table.set_column(i, "cycle", table["cycle"].cast(pa.string()))
     return table.sort_by([("variant", "ascending"), ("cycle", "ascending")])
 
 
@@ -160,9 +166,9 @@ def test_dataset_is_one_table_for_pyarrow_pandas_and_polars(tmp_path):
     out = tmp_path / "r.parquet"
     rep = run_sweep(spec, out, workers=1, part_size=4)
     assert (rep.n_variants, rep.n_run, rep.n_failed) == (10, 10, 0)
-    parts = sorted(p.name for p in out.iterdir() if p.suffix == ".parquet")
-    assert parts == ["part-000000000-000000004.parquet", "part-000000004-000000008.parquet",
-                     "part-000000008-000000010.parquet"]
+    parts = sorted(str(p.relative_to(out)) for p in out.rglob("*.parquet"))  # hive layout: a folder per cycle
+    assert parts == [f"cycle={c}/part-{a:09d}-{b:09d}.parquet" for c in ("hwfet", "udds")
+                     for a, b in ((0, 4), (4, 8), (8, 10))]
     manifest = json.loads((out / "_sweep.json").read_text())
     assert manifest["n_variants"] == 10 and manifest["keys"] == ["chassis.mass_kg", "motor.peak_power_w"]
     t = pq.read_table(out)
@@ -171,7 +177,13 @@ def test_dataset_is_one_table_for_pyarrow_pandas_and_polars(tmp_path):
     import pandas as pd
     import polars as pl
     assert len(pd.read_parquet(out)) == 20
-    assert pl.read_parquet(str(out / "*.parquet")).height == 20
+    assert pl.read_parquet(str(out / "*" / "*.parquet"), hive_partitioning=True).height == 20
+    assert sorted(pl.scan_parquet(str(out / "**" / "*.parquet"), hive_partitioning=True).select("cycle").unique()
+                  .collect()["cycle"].to_list()) == ["hwfet", "udds"]
+    import duckdb
+    n, ncyc = duckdb.sql(f"SELECT count(*), count(DISTINCT cycle) FROM read_parquet('{out}/*/*.parquet', "
+                         "hive_partitioning = true)").fetchall()[0]
+    assert (n, ncyc) == (20, 2)
     # the rows are the single-run summaries
     row = _sorted(t).to_pandas().iloc[3]  # variant 1, udds
     s = qsim.simulate(qsim.load_vehicle(BEV, {"chassis.mass_kg": 1300, "motor.peak_power_w": 90000}),
@@ -198,15 +210,15 @@ def test_resume_completes_only_the_missing_parts(tmp_path):
 
     with pytest.raises(Stop):
         run_sweep(spec, out, workers=1, part_size=2, progress=crash_after_two)
-    kept = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
+    kept = {p.name: p.stat().st_mtime_ns for p in out.glob("cycle=udds/part-*.parquet")}
     assert len(kept) == 2
-    (out / ".part-000000004-000000006.parquet.x.tmp").write_bytes(b"half a part")  # a killed write
+    (out / "cycle=udds" / ".part-000000004-000000006.parquet.x.tmp").write_bytes(b"half a part")  # a killed write
     with pytest.raises(SweepError, match="already exists"):
         run_sweep(spec, out, workers=1)
     rep = run_sweep(spec, out, workers=1, resume=True)
     assert rep.n_run == 9 - 4
-    assert {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet") if p.name in kept} == kept
-    assert not list(out.glob(".*.tmp"))
+    assert {p.name: p.stat().st_mtime_ns for p in out.glob("cycle=udds/part-*.parquet") if p.name in kept} == kept
+    assert not list(out.rglob(".*.tmp"))
     t = pq.read_table(out)
     assert sorted(t["variant"].to_pylist()) == list(range(9))  # no duplicates, nothing lost
     assert run_sweep(spec, out, workers=1, resume=True).n_run == 0
@@ -215,12 +227,12 @@ def test_resume_completes_only_the_missing_parts(tmp_path):
 def test_resume_refuses_another_sweep(tmp_path):
     out = tmp_path / "r.parquet"
     run_sweep(_spec("chassis.mass_kg=1300,1400"), out, workers=1)
-    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*"))
     with pytest.raises(SweepError, match="another sweep .*--set parameters"):
         run_sweep(_spec("chassis.mass_kg=1300,1500"), out, workers=1, resume=True)
     with pytest.raises(SweepError, match="another sweep .*cycles"):
         run_sweep(_spec("chassis.mass_kg=1300,1400", cycles=("hwfet",)), out, workers=1, resume=True)
-    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*")) == before
     (tmp_path / "plain").mkdir()
     with pytest.raises(SweepError, match="not a qsim sweep dataset"):
         run_sweep(_spec("chassis.mass_kg=1300,1400"), tmp_path / "plain", workers=1, resume=True)
@@ -335,12 +347,12 @@ def test_cli_bad_input_one_error_line_and_no_output(cli, tmp_path, args, message
 def test_cli_resume_of_another_sweep_leaves_it_alone(cli, tmp_path):
     out = tmp_path / "r.parquet"
     assert run(cli, "sweep", BEV, "udds", "--set", "chassis.mass_kg=1300,1400", "-o", out, "-q").exit_code == 0
-    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*"))
     res = run(cli, "sweep", BEV, "udds", "--set", "chassis.mass_kg=1300,1500", "-o", out, "--resume", "-q")
     assert "another sweep" in _one_error_line(res)
     res = run(cli, "sweep", BEV, "udds", "--set", "chassis.mass_kg=1300,1400", "-o", out, "-q")
     assert "already exists" in _one_error_line(res)
-    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.rglob("*")) == before
     res = run(cli, "table", tmp_path)
     assert "not a qsim sweep dataset" in _one_error_line(res)
 
@@ -447,7 +459,8 @@ def test_a_killed_sweep_process_resumes_without_duplicates_or_gaps(tmp_path, sig
             "--set", "motor.peak_power_w=60000,90000", "-o", str(out), "--workers", str(workers), "-q"]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 120
-    while not list(out.glob("part-*.parquet")) and p.poll() is None and time.monotonic() < deadline:
+    # (a block is done when its last cycle's part is written: hwfet's, the second cycle)
+    while not list(out.glob("cycle=hwfet/part-*.parquet")) and p.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)
     assert p.poll() is None, "the sweep finished before its first part was seen"
     below = _descendants(p.pid) if sys.platform.startswith("linux") else set()
@@ -463,14 +476,14 @@ def test_a_killed_sweep_process_resumes_without_duplicates_or_gaps(tmp_path, sig
         while any(_running(c) for c in below) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert not [c for c in below if _running(c)], "orphaned worker processes"
-    kept = {f.name: f.stat().st_mtime_ns for f in out.glob("part-*.parquet")}
+    kept = {f.name: f.stat().st_mtime_ns for f in out.glob("cycle=hwfet/part-*.parquet")}
     assert 1 <= len(kept) < math.ceil(n / size)
-    for f in kept:  # every part left on disk is whole
-        assert pq.read_table(out / f).num_rows == size * 2
+    for f in out.glob("cycle=*/part-*.parquet"):  # every part left on disk is whole
+        assert pq.read_table(f).num_rows == size
     res = subprocess.run(args[:-1] + ["--resume", "-q"], capture_output=True, text=True, timeout=300, check=False)
     assert res.returncode == 0, res.stderr
-    assert {f.name: f.stat().st_mtime_ns for f in out.glob("part-*.parquet") if f.name in kept} == kept
-    assert not list(out.glob(".*.tmp"))
+    assert {f.name: f.stat().st_mtime_ns for f in out.glob("cycle=hwfet/part-*.parquet") if f.name in kept} == kept
+    assert not list(out.rglob(".*.tmp"))
     t = pq.read_table(out)
     pairs = list(zip(t["variant"].to_pylist(), t["cycle"].to_pylist()))
     assert len(pairs) == len(set(pairs)) == n * 2  # no duplicates, nothing lost
