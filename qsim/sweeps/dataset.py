@@ -1,13 +1,15 @@
-"""A sweep's results on disk: a resumable Parquet dataset.
+"""A sweep's results: a resumable Parquet dataset, partitioned by cycle, at a local folder or URL.
 
-The result is a Parquet *dataset*: a folder with a ``_sweep.json`` manifest and part files
-``part-<first>-<end>.parquet``, each holding every cycle's rows of a fixed block of variants and
-written atomically (temporary file, then rename), so an interrupted sweep keeps every finished part.
-``resume`` re-runs only the blocks whose part is missing; the manifest's fingerprint (vehicle and
-cycle hashes, parameter specs, combination, seed) must match, so a dataset of another sweep is
-refused. One row per variant × cycle: ``variant``, ``cycle``, the varied keys (columns named by the
-dotted key), the totals of :func:`qsim.sweeps.summaries.summaries` and ``error`` (null unless the
-variant failed; a failing variant does not stop the sweep).
+The result is a Parquet *dataset* at a :class:`qsim.sweeps.storage.Location`: a ``_sweep.json``
+manifest and, per cycle, a folder ``cycle=<name>`` (hive layout) of part files
+``part-<first>-<end>.parquet``, each holding one block of variants on that cycle and written by the
+worker that ran the block, atomically (temporary file and rename, or one object PUT), so an
+interrupted sweep keeps every finished part. ``resume`` lists the location and re-runs only the
+blocks whose parts are not all there; the manifest's fingerprint (vehicle and cycle hashes,
+parameter specs, combination, sampler, seed) must match, so a dataset of another sweep is refused.
+One row per variant × cycle: ``variant``, ``cycle`` (from the folder), the varied keys (columns
+named by the dotted key), the totals of :func:`qsim.sweeps.summaries.summaries` and ``error`` (null
+unless the variant failed; a failing variant does not stop the sweep).
 """
 
 from __future__ import annotations
