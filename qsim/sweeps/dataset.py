@@ -137,6 +137,27 @@ class Dataset:
         return [b for b in self.blocks() if b not in done]
 
 
+def new_manifest(spec: SweepSpec, vehicle: Vehicle, cycles: Sequence[Cycle], fp: dict[str, Any], n: int,
+                 part_size: int) -> dict[str, Any]:
+    """The manifest (``_sweep.json``) of a new sweep: what it is, its fingerprint, its inputs' hashes,
+    its blocks and the columns' units (:func:`read_manifest` reads it back)."""
+    import time
+
+    from qsim._version import __version__
+
+    return {
+        "qsim_kind": "sweep", "format_version": FORMAT_VERSION, "qsim_version": __version__,
+        "fingerprint": digest(fp), "sweep_fingerprint": fp, "sweep": spec.describe(),
+        "vehicle": {"name": vehicle.name, "source": vehicle.source, "sha256": vehicle.sha256,
+                    "powertrain": vehicle.powertrain},
+        "cycles": [{"name": c.name, "sha256": c.sha256, "duration_s": c.duration_s, "distance_m": c.distance_m}
+                   for c in cycles],
+        "n_variants": n, "part_size": part_size,
+        "keys": list(spec.keys), "units": units(spec.keys), "layout": "hive: cycle=<name>/part-<lo>-<hi>.parquet",
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+
+
 def read_manifest(location: Location) -> dict[str, Any]:
     label = location.url
     if not location.exists(MANIFEST):

@@ -25,13 +25,11 @@ from qsim.io.vehicle import Vehicle, load_vehicle
 from qsim.kernels import choice as kernels
 from qsim.powertrains import registry
 from qsim.sweeps.dataset import (
-    FORMAT_VERSION,
     Dataset,
     arrow_schema,
-    digest,
     fingerprint,
+    new_manifest,
     open_dataset,
-    units,
     write_block,
 )
 from qsim.sweeps.design import Design
@@ -220,16 +218,7 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
     n = design.n
     fp = fingerprint(spec, base, cycles)
     nworkers = workers or os.cpu_count() or 1
-    manifest = {
-        "qsim_kind": "sweep", "format_version": FORMAT_VERSION, "qsim_version": __version__,
-        "fingerprint": digest(fp), "sweep_fingerprint": fp, "sweep": spec.describe(),
-        "vehicle": {"name": base.name, "source": base.source, "sha256": base.sha256, "powertrain": base.powertrain},
-        "cycles": [{"name": c.name, "sha256": c.sha256, "duration_s": c.duration_s, "distance_m": c.distance_m}
-                   for c in cycles],
-        "n_variants": n, "part_size": int(part_size or default_part_size(n, nworkers)),
-        "keys": list(spec.keys), "units": units(spec.keys), "layout": "hive: cycle=<name>/part-<lo>-<hi>.parquet",
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-    }
+    manifest = new_manifest(spec, base, cycles, fp, n, int(part_size or default_part_size(n, nworkers)))
     location = Location(str(output), dict(storage_options or {}))
     # the executor is set up before the folder is created, so an unreachable scheduler leaves nothing
     own = executor is None
