@@ -168,6 +168,14 @@ class Dask(Executor):
                                     fix="check the address (tcp://host:8786), or use --scheduler local") from None
             self.name = f"dask {scheduler}"
 
+    @property
+    def threads(self) -> int:
+        """The cluster's worker threads now (0 while none has joined)."""
+        try:
+            return int(sum(self.client.nthreads().values()))
+        except (OSError, TimeoutError):
+            return 0
+
     def run(self, fn, ctx, tasks):
         from distributed import as_completed
 

@@ -144,7 +144,7 @@ def _run_block(ctx: SweepContext, lo: int, hi: int, rows: np.ndarray | None) -> 
 
 @dataclass
 class SweepReport:
-    path: Path
+    path: Path | str  # (a URL stays a string)
     n_variants: int
     n_cycles: int
     n_run: int  # variants run now (the others were already done)
@@ -225,6 +225,9 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
     if own:
         executor = make_executor(workers=workers, scheduler=scheduler,
                                  n_tasks=math.ceil(n / manifest["part_size"]), timeout_s=connect_timeout_s)
+    threads = getattr(executor, "threads", 0)  # a Dask cluster's: a few blocks for each of its workers
+    if part_size is None and threads:
+        manifest["part_size"] = default_part_size(n, threads)
     try:
         ds = open_dataset(location, fp, resume, manifest)
         todo = ds.missing()
@@ -252,7 +255,7 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
         if own:
             executor.close()
     elapsed = time.perf_counter() - t0
-    return SweepReport(path=Path(output) if location.local else Path(location.url), n_variants=n,
+    return SweepReport(path=Path(output) if location.local else location.url, n_variants=n,
                        n_cycles=len(cycles), n_run=done, n_failed=failed,
                        elapsed_s=elapsed, mode=plan.mode, plan_reason=plan.reason, executor=executor.name,
                        vehicle_seconds_per_s=done * sum(c.duration_s for c in cycles) / elapsed if elapsed > 0
