@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import uuid
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,7 @@ class FileBundle:
 
     blobs: dict[str, tuple[str, bytes]] = field(default_factory=dict)
     refs: dict[str, str] = field(default_factory=dict)
+    origin: str = field(default_factory=lambda: _PROCESS)  # the client's process, which reads the files themselves
 
     def add(self, ref: str, base_dir: str | None) -> None:
         try:
@@ -49,9 +51,10 @@ class FileBundle:
         return sum(len(b) for _, b in self.blobs.values())
 
     def install(self) -> None:
-        """Write the files into this process's cache (once) and point the client's paths at them."""
+        """Write the files into this process's cache (once) and point the client's paths at them (not
+        in the client's own process: an in-process sweep reads the files the client hashed)."""
         key = tuple(sorted(self.refs.items()))
-        if key in _INSTALLED:
+        if key in _INSTALLED or self.origin == _PROCESS:
             return
         root = os.path.join(tempfile.gettempdir(), f"qsim-files-{os.getuid() if hasattr(os, 'getuid') else 0}")
         local: dict[str, str] = {}
@@ -70,6 +73,8 @@ class FileBundle:
 
 
 _INSTALLED: set[tuple] = set()
+#: This process, among every machine's (a pid is not: the main process of every container is pid 1).
+_PROCESS = uuid.uuid4().hex
 
 
 def _walk(node: Any, prefix: str = "") -> Iterable[tuple[str, Any]]:
