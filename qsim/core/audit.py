@@ -20,13 +20,13 @@ F64 = NDArray[np.float64]
 # audit lines, in cascade order (road → driveline → machines → engine → accessories → battery)
 SINKS = ("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "geared_inertia",
          "clutch_slip",
-         "motor", "generator", "engine", "accessories", "hvac", "lighting", "steering", "other_loads", "alternator",
+         "torque_converter", "transmission_pump", "motor", "generator", "engine", "accessories", "hvac", "lighting", "steering", "other_loads", "alternator",
          "lv_loads", "battery_internal", "battery_coulombic", "battery_polarisation", "lv_battery_internal",
          "lv_battery_charge")
 SOURCES = ("fuel", "battery_stored", "unserved")
 GROUPS = {
     "road": ("aero", "rolling", "grade", "kinetic", "friction_brakes"),
-    "driveline": ("final_drive", "gearbox", "geared_inertia", "clutch_slip"),
+    "driveline": ("final_drive", "gearbox", "geared_inertia", "clutch_slip", "torque_converter", "transmission_pump"),
     "machines": ("motor", "generator"),
     "engine": ("engine",),
     "accessories": ("accessories", "hvac", "lighting", "steering", "other_loads", "alternator", "lv_loads"),
@@ -39,7 +39,8 @@ LABELS = {
     "aero": "aerodynamic drag", "rolling": "rolling resistance", "grade": "grade (net potential energy)",
     "kinetic": "kinetic energy change", "friction_brakes": "friction brakes", "final_drive": "final drive",
     "gearbox": "gearbox", "geared_inertia": "geared rotating inertia (shift losses)",
-    "clutch_slip": "clutch slip", "motor": "motor + inverter", "generator": "generator",
+    "clutch_slip": "clutch slip", "torque_converter": "torque converter slip",
+    "transmission_pump": "transmission oil pump", "motor": "motor + inverter", "generator": "generator",
     "engine": "engine (fuel not turned into work)", "accessories": "accessory loads", "alternator": "alternator",
     "hvac": "HVAC", "lighting": "lighting", "steering": "power steering", "other_loads": "other loads",
     "battery_internal": "battery internal (I²R)", "battery_coulombic": "battery Coulombic",

@@ -22,6 +22,7 @@ from qsim.stages.wheel import WheelFlow
 if TYPE_CHECKING:  # type names only: a battery-electric run never loads the engine, genset or power net
     from qsim.powertrains.power_net import PowerNetFlow
     from qsim.stages.clutch import ClutchFlow
+    from qsim.stages.converter import ConverterFlow
     from qsim.stages.engine import EngineFlow
     from qsim.stages.genset import GensetFlow, OperatingLine
     from qsim.strategies.problem import Decision
@@ -67,3 +68,4 @@ class Flows:
     auxiliaries: AuxFlow | None = None  # with [auxiliaries]
     hybrid: HybridFlows | None = None
     power_net: PowerNetFlow | None = None  # conventional with [power_net]
+    converter: ConverterFlow | None = None  # conventional with [torque_converter] (an automatic)

@@ -78,6 +78,20 @@ def loss_torque_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np
                                    ("speed_radps", "torque_nm", "loss_torque_nm"), path))
 
 
+@lru_cache(maxsize=32)
+def converter_curves(path: str, mtime: float, k_scale: float = 1.0):  # -> qsim.stages.converter.ConverterCurves
+    """A torque converter's characteristic (speed_ratio, torque_ratio, k_factor_radps_per_sqrtnm)."""
+    from qsim.stages.converter import CurveError, curves
+
+    cols = read_table(Path(path), ("speed_ratio", "torque_ratio", "k_factor_radps_per_sqrtnm"))
+    try:
+        return curves(cols["speed_ratio"], cols["torque_ratio"], cols["k_factor_radps_per_sqrtnm"], k_scale,
+                      source=Path(path).stem)
+    except CurveError as exc:
+        raise MapError(f"torque_converter.curve: {exc}", file=path,
+                       fix="correct the converter characteristic") from None
+
+
 BATTERY_COLUMNS = ("temperature_c", "soc", "ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah",
                    "coulombic_efficiency")
 

@@ -105,6 +105,14 @@ def gear_chooser():
     return None if mod is None else mod.choose
 
 
+def shift_sequencer():
+    """The compiled shift state machine of an automatic gearbox's shift map
+    (:func:`qsim.kernels.shift.sequence`, the source of :func:`qsim.stages.shift_map.sequence`), or
+    ``None`` for that function on Python lists. Chosen with the battery solver: the same switch."""
+    mod = _module("shift")
+    return None if mod is None else mod.sequence
+
+
 def bev_totals():
     """The compiled totals of stacked battery-electric variants (:mod:`qsim.kernels.bev`, for
     :func:`qsim.sweeps.groups.evaluate_group`), or ``None`` for the array passes. The same switch."""

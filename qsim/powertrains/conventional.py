@@ -21,7 +21,8 @@ from qsim.core.flows import Flows
 from qsim.core.select import take
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
-from qsim.kernels.compile import arrays
+from qsim.kernels.compile import FloatOrArray, arrays
+from qsim.powertrains import automatic
 from qsim.powertrains.common import full_shape, gears, in_gear, road_and_wheel
 from qsim.powertrains.power_net import (
     PowerNetFlow,
@@ -61,8 +62,12 @@ def driveline(veh: Vehicle, iv: Intervals,
     typed as optional); ``lv_shaft_w(engine_speed_radps)``: a power net's alternator shaft power, W."""
     e = required(veh, veh.engine, "engine")
     lv = (lambda w: 0.0) if lv_shaft_w is None else lv_shaft_w
+    auto = veh.automatic  # an automatic gearbox: a torque converter in place of the clutch
     known, gear_ratio, road, gearbox = gears(veh, iv)  # known: None when the gears are candidates
-    if known is None and lv_shaft_w is None:  # min_fuel: the compiled choice, if on, fixes the gears first
+    if known is None and veh.shift_map is not None:  # the shift map's gears (a cycle's gear column wins)
+        known = automatic.shift_gears(veh, iv)
+        gear_ratio, road, gearbox = in_gear(veh, known)
+    if known is None and lv_shaft_w is None and auto is None:  # min_fuel: the compiled choice, if on, fixes the gears first
         chooser = kernels.gear_chooser()
         chosen = None if chooser is None else chooser(veh, iv)
         if chosen is not None:
@@ -72,21 +77,33 @@ def driveline(veh: Vehicle, iv: Intervals,
     standstill = iv.speed_mps <= 0.0
     # engine braking where the clutch is closed, down to the engine's drag; the friction brakes take the rest
     neutral = gearbox_stage.neutral(veh, iv)
-    closed = clutch_stage.closes(w_gb, neutral, e.idle_speed_radps, e.launch_speed_radps)
+    if auto is None:
+        closed = clutch_stage.closes(w_gb, neutral, e.idle_speed_radps, e.launch_speed_radps)
+        pump: Callable[[F64], FloatOrArray] = lambda w: 0.0
+    else:  # the lock-up clutch engaged (engine braking only through it)
+        lock = automatic.locked(auto, automatic.gear_index(veh, iv, known), iv, w_gb, e.idle_speed_radps)
+        closed = lock & ~neutral
+        pump = automatic.oil_pump(auto, ~(standstill & e.stop_at_standstill))
     engine_on = ~(standstill & e.stop_at_standstill)
     acc = acc_stage.engine_driven(veh.accessories, engine_on)  # the same for every gear
     # auxiliary subsystems: fed through the alternator while the engine runs
     aux = aux_stage.switched(aux_stage.evaluate(veh.auxiliaries, iv, wh.torque_nm < 0.0), engine_on)
     aux_shaft_w, _ = aux_stage.engine_fed(aux, veh.accessories.alternator_efficiency)
-    t_drag_gb = engine_stage.braking_torque(e, w_gb, closed, lambda w: acc.shaft_power_w + aux_shaft_w + lv(w))
+    t_drag_gb = engine_stage.braking_torque(e, w_gb, closed, lambda w: acc.shaft_power_w + aux_shaft_w + lv(w) + pump(w))
     t_lim = wheel_torque_limit(veh.final_drive, veh.final_drive_ratio,
                                wheel_torque_limit(gearbox, gear_ratio, np.minimum(t_drag_gb, 0.0)))
     br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)
     fd = gear_stage(veh.final_drive, veh.final_drive_ratio, br.drive_torque_nm, wh.speed_radps)
     gb = gear_stage(gearbox, gear_ratio, fd.input_torque_nm, fd.input_speed_radps)
-    cl = clutch_stage.clutch(gb.input_torque_nm, gb.input_speed_radps, neutral, e.idle_speed_radps,
-                             e.launch_speed_radps)
-    t_engine = cl.torque_nm + (acc.shaft_power_w + aux_shaft_w + lv(cl.engine_speed_radps)) / cl.engine_speed_radps
+    cf = None
+    if auto is None:
+        cl = clutch_stage.clutch(gb.input_torque_nm, gb.input_speed_radps, neutral, e.idle_speed_radps,
+                                 e.launch_speed_radps)
+        shaft_w = acc.shaft_power_w + aux_shaft_w + lv(cl.engine_speed_radps)
+    else:
+        cl, cf = automatic.couple(veh, auto, iv, gb.input_torque_nm, gb.input_speed_radps, lock, neutral)
+        shaft_w = acc.shaft_power_w + aux_shaft_w + lv(cl.engine_speed_radps) + cf.oil_pump_w
+    t_engine = cl.torque_nm + shaft_w / cl.engine_speed_radps
     ef = engine_stage.engine(e, t_engine, cl.engine_speed_radps, cl.open, standstill)
 
     if known is None:  # every gear evaluated: keep the feasible one of least fuel per interval
@@ -95,7 +112,7 @@ def driveline(veh: Vehicle, iv: Intervals,
         infeasible = ef.over_torque | ef.over_speed | stall | wh.over_adhesion
         idx = gearbox_stage.choose(cost=arrays(gearbox_stage.fuel_cost(ef.fuel_rate_gps, ef.speed_radps)),
                                    infeasible=infeasible, shape=shape)
-        rl, wh, br, fd, gb, cl, ef, acc, aux = take((rl, wh, br, fd, gb, cl, ef, acc, aux), idx, shape)
+        rl, wh, br, fd, gb, cl, ef, acc, aux, cf = take((rl, wh, br, fd, gb, cl, ef, acc, aux, cf), idx, shape)
     else:
         full = np.broadcast_shapes(np.shape(ef.fuel_rate_gps), np.shape(rl.total_force_n))
         idx = known if np.shape(known) == full else np.broadcast_to(known, full)
@@ -111,9 +128,12 @@ def driveline(veh: Vehicle, iv: Intervals,
         "alternator": acc.alternator_loss_w + aux_alternator_w, "fuel": ef.fuel_power_w, "unserved": unserved,
     }
     power.update(aux_stage.audit_lines(aux))
+    if cf is not None:
+        power["torque_converter"], power["transmission_pump"] = cf.loss_w, cf.oil_pump_w
+        power["friction_brakes"] = friction + cf.creep_brake_w  # the creep the driver's brake holds
     flows = Flows(intervals=iv, road=rl, wheel=wh, brakes=br, final_drive=fd, gearbox=gb,
                   gear=np.where(gearbox_stage.neutral(veh, iv), 0, idx + 1), accessories=acc, limits=limits,
-                  power_w=power, engine=ef, clutch=cl, auxiliaries=aux)
+                  power_w=power, engine=ef, clutch=cl, auxiliaries=aux, converter=cf)
     return flows, ef, cl
 
 
@@ -198,14 +218,14 @@ def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
 
 POWERTRAIN = Powertrain(
     name="conventional", evaluate=evaluate, summary=None,
-    description="conventional: engine, clutch and gearbox",
-    requires=("engine", "gearbox"), allows=("power_net",),
+    description="conventional: engine, clutch and gearbox (or torque converter and automatic gearbox)",
+    requires=("engine", "gearbox"), allows=("power_net", "torque_converter"),
     electric_traction=False, fuelled=True, battery_only=False, engine_drives_wheels=True,
     strategies=(), stacks=lambda veh: True, compiled_totals=False,
     stages=("roadload", "wheel", "brakes", "driveline", "gearbox", "clutch", "engine", "accessories", "auxiliaries"),
-    audit_lines=("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "geared_inertia", "clutch_slip", "engine", "accessories",
-                 *aux_stage.LINES, "alternator", "lv_loads", "lv_battery_internal", "lv_battery_charge", "fuel",
+    audit_lines=("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive", "gearbox", "geared_inertia", "clutch_slip", "torque_converter",
+                 "transmission_pump", "engine", "accessories", *aux_stage.LINES, "alternator", "lv_loads", "lv_battery_internal", "lv_battery_charge", "fuel",
                  "unserved"),
     # the idle and launch speeds enter a Python max(); the 12 V battery is stepped through time
-    unstackable=("engine.idle_speed_radps", "engine.launch_speed_radps"), unstackable_prefixes=("power_net.battery.",),
+    unstackable=("engine.idle_speed_radps", "engine.launch_speed_radps", "shift_map.min_time_in_gear_s"), unstackable_prefixes=("power_net.battery.",),
 )

@@ -32,7 +32,7 @@ MODULES = {"bev": "bev", "conventional": "conventional", "series_hev": "series_h
 NAMES = tuple(MODULES)
 _LOADED: dict[str, Powertrain] = {}  # the declarations loaded so far (every run asks for one)
 # the vehicle file's sections that depend on the powertrain (the others every vehicle has or may have)
-SECTIONS = ("gearbox", "motor", "engine", "battery", "power_net", "generator", "genset", "control")
+SECTIONS = ("gearbox", "torque_converter", "motor", "engine", "battery", "power_net", "generator", "genset", "control")
 
 
 @dataclass(frozen=True)

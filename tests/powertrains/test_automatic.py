@@ -1,0 +1,148 @@
+"""A conventional car with a torque-converter automatic (qsim.powertrains.automatic): the audit on
+every bundled cycle, lock-up bounds, ideal shifting against the shift map, the converter's load at a
+stop by hand, and bad input as one ``Error:`` line.
+
+The test car is the builders' Willans-line engine (fuel ∝ (T + T_f)·ω: every watt of converter or
+pump loss costs fuel at the same rate, so the orderings below are strict) with a 6-speed box (ZF
+6HP26 ratios, see docs/gearboxes.md) and the generic converter.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import qsim
+from builders import CONV_BASE, conventional_file, merge, willans_fuel_gps, write_toml
+from qsim.cli.app import cli
+from qsim.core.audit import SINKS, SOURCES
+from qsim.io.resources import bundled_names
+
+IDLE, K_STALL = 80.0, 17.0  # the builders' idle speed; the generic converter's K at stall
+AUTOMATIC = {
+    "gearbox": {"ratios": [4.171, 2.340, 1.521, 1.143, 0.867, 0.691], "efficiency": 0.97, "shift": "shift_map",
+                "pump_loss_w": 100.0, "pump_loss_w_per_radps": 0.5, "pump_loss_w_per_radps2": 0.002,
+                "shift_map": {"demand_fractions": [0.0, 0.3, 1.0],
+                              "upshift_engine_speeds_radps": [200.0, 300.0, 600.0],
+                              "downshift_engine_speeds_radps": [150.0, 220.0, 450.0],
+                              "min_time_in_gear_s": 2.0}},
+    "final_drive.ratio": 3.2,
+    "torque_converter": {"lockup_min_gear": 2, "lockup_min_speed_mps": 5.0},
+}
+
+
+def _car(tmp_path, changes=None, name="auto.toml"):
+    conventional_file(tmp_path)
+    return qsim.load_vehicle(write_toml(tmp_path / name, merge(merge(CONV_BASE, AUTOMATIC), changes)))
+
+
+def _fuel(r) -> float:
+    return float(r.summary()["fuel_g"]) if "fuel_g" in r.summary() else float(np.sum(r.flows.engine.fuel_rate_gps
+                                                                                   * r.flows.intervals.dt_s))
+
+
+@pytest.mark.parametrize("cyc", bundled_names("cycles"))
+def test_the_audit_closes_on_every_bundled_cycle(tmp_path, cyc):
+    r = qsim.simulate(_car(tmp_path), cyc)
+    p = r.flows.power_w
+    assert {"torque_converter", "transmission_pump"} <= set(p) <= set(SINKS) | set(SOURCES)
+    per_interval = sum(p[k] for k in p if k in SOURCES) - sum(p[k] for k in p if k in SINKS)
+    scale = sum(np.abs(p[k]) for k in p)
+    assert np.all(np.abs(per_interval) <= 1e-9 * scale + 1e-9)
+    assert np.all(np.asarray(p["torque_converter"]) >= -1e-9) and np.all(np.asarray(p["transmission_pump"]) >= 0.0)
+    fuel_j = float(np.sum(r.flows.engine.fuel_power_w * r.flows.intervals.dt_s))
+    assert abs(r.summary()["balance_residual_j"]) <= 1e-9 * fuel_j
+
+
+def test_fuel_lies_between_the_converter_always_locked_and_never_locked(tmp_path):
+    runs = {lock: qsim.simulate(_car(tmp_path, {"torque_converter.lockup": lock}, f"{lock}.toml"), "udds")
+            for lock in ("always", "schedule", "never")}
+    gears = {k: r.flows.gear for k, r in runs.items()}
+    np.testing.assert_array_equal(gears["always"], gears["schedule"])  # the same gears: only lock-up differs
+    np.testing.assert_array_equal(gears["never"], gears["schedule"])
+    fuel = {k: _fuel(r) for k, r in runs.items()}
+    assert fuel["always"] < fuel["schedule"] < fuel["never"], fuel
+    tc = {k: r.losses()["torque_converter"] for k, r in runs.items()}
+    assert tc["always"] < tc["schedule"] < tc["never"], tc
+    assert all(r.summary()["trace_miss_s"] == 0 for r in runs.values())
+
+
+def test_ideal_shifting_beats_the_shift_map(tmp_path):
+    mapped = qsim.simulate(_car(tmp_path), "udds")
+    ideal = qsim.simulate(_car(tmp_path, {"gearbox.shift": "min_fuel"}, "ideal.toml"), "udds")
+    assert mapped.summary()["trace_miss_s"] == 0 and ideal.summary()["trace_miss_s"] == 0
+    assert _fuel(ideal) < _fuel(mapped)
+    assert not np.array_equal(ideal.flows.gear, mapped.flows.gear)
+
+
+def test_idling_in_drive_at_a_stop_by_hand(tmp_path):
+    from builders import cycle
+
+    c = cycle([0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0])
+    veh = _car(tmp_path)
+    r = qsim.simulate(veh, c)
+    e = r.flows.engine
+    # the converter at stall at idle: T_p = (ω_idle/K)²; the pump c0 + c1·ω + c2·ω²; no accessories
+    t_conv = (IDLE / K_STALL) ** 2
+    pump_w = 100.0 + 0.5 * IDLE + 0.002 * IDLE**2
+    np.testing.assert_allclose(e.speed_radps, IDLE, rtol=1e-15)
+    np.testing.assert_allclose(e.torque_nm, t_conv + pump_w / IDLE, rtol=1e-12)
+    np.testing.assert_allclose(e.fuel_rate_gps, willans_fuel_gps(IDLE, t_conv + pump_w / IDLE), rtol=1e-9)
+    np.testing.assert_allclose(r.flows.power_w["torque_converter"], t_conv * IDLE, rtol=1e-12)
+    # neutral at stop: only the pump loads the idling engine
+    n = qsim.simulate(_car(tmp_path, {"torque_converter.neutral_at_stop": True}, "n.toml"), c)
+    np.testing.assert_allclose(n.flows.engine.torque_nm, pump_w / IDLE, rtol=1e-12)
+    np.testing.assert_allclose(n.flows.power_w["torque_converter"], 0.0)
+
+
+def test_a_launch_multiplies_torque_through_the_open_converter(tmp_path):
+    from builders import cycle
+
+    # a 2 m/s² launch: the first interval's turbine runs at ~1/3 of the engine's speed
+    r = qsim.simulate(_car(tmp_path), cycle([0.0, 1.0, 2.0], [0.0, 2.0, 4.0]))
+    cf = r.flows.converter
+    assert not cf.locked[0] and 0.2 < cf.speed_ratio[0] < 0.5
+    tr = 2.0 - cf.speed_ratio[0] / 0.87  # the generic curve below coupling (maps/TC_GENERIC.csv)
+    assert cf.turbine_torque_nm[0] / cf.pump_torque_nm[0] == pytest.approx(tr, rel=1e-5)
+    assert cf.turbine_torque_nm[0] == pytest.approx(r.flows.gearbox.input_torque_nm[0], rel=1e-12)
+    # on UDDS: where locked, the converter passes speed and torque with no loss
+    u = qsim.simulate(_car(tmp_path), "udds")
+    cf = u.flows.converter
+    locked = cf.locked & (u.flows.intervals.speed_mps > 0)
+    assert locked.mean() > 0.5
+    np.testing.assert_array_equal(cf.loss_w[locked], 0.0)
+    np.testing.assert_array_equal(cf.pump_speed_radps[locked], u.flows.gearbox.input_speed_radps[locked])
+
+
+def _check_error(res, what):
+    assert res.exit_code != 0 and res.stdout == ""
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("Error: "), res.stderr
+    assert what in lines[0], lines[0]
+    assert "Traceback" not in res.stderr
+
+
+CURVE_HEADER = "speed_ratio,torque_ratio,k_factor_radps_per_sqrtnm\n"
+
+
+@pytest.mark.parametrize("changes, curve, what", [
+    ({"gearbox.shift_map.downshift_engine_speeds_radps": [250.0, 220.0, 450.0]}, None,
+     ("gearbox.shift_map.upshift_engine_speeds_radps / downshift_engine_speeds_radps: the downshift line 2→1 "
+     "crosses the upshift line 1→2")),
+    ({"gearbox.shift_map.upshift_speeds_mps": [[3.0, 4.0, 8.0]] * 5,
+      "gearbox.shift_map.downshift_speeds_mps": [[2.0, 3.0, 6.0]] * 5,
+      "gearbox.shift_map.upshift_engine_speeds_radps": None, "gearbox.shift_map.downshift_engine_speeds_radps": None},
+     None, "the upshift lines of gears 1/2 and 2/3 cross"),
+    ({"torque_converter.lockup_min_gear": 7}, None, "torque_converter.lockup_min_gear = 7 names a gear the gearbox lacks"),
+    ({}, CURVE_HEADER + "0,2.0,17\n0.5,1.4,0\n0.9,1,25\n", "torque_converter.curve: k_factor must be > 0"),
+    ({}, CURVE_HEADER + "0,2.0,17\n0.5,0.95,17\n0.9,1,25\n", "torque_converter.curve: torque_ratio must be ≥ 1"),
+    ({"gearbox.shift_map.demand_fractions": [0.0, 0.5, 0.4]}, None, "demand_fractions must increase"),
+])
+def test_bad_input_is_one_error_line_naming_the_key(tmp_path, changes, curve, what):
+    conventional_file(tmp_path)
+    if curve is not None:
+        (tmp_path / "bad_tc.csv").write_text(curve, encoding="utf-8")
+        changes = {**changes, "torque_converter.curve": "bad_tc.csv"}
+    path = write_toml(tmp_path / "bad.toml", merge(merge(CONV_BASE, AUTOMATIC), changes))
+    _check_error(CliRunner().invoke(cli, ["run", str(path), "udds"]), what)
