@@ -7,7 +7,6 @@ Sequencing only: the physics is in :mod:`qsim.stages.converter` and :mod:`qsim.s
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -17,6 +16,7 @@ from qsim.core.select import with_fields
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
 from qsim.kernels.compile import arrays, masks
+from qsim.powertrains.common import candidates
 from qsim.stages import converter as tc
 from qsim.stages import shift_map as sm
 from qsim.stages.clutch import ClutchFlow
@@ -29,17 +29,17 @@ F64 = NDArray[np.float64]
 
 def demand(veh: Vehicle, iv: Intervals) -> F64:
     """The accelerator demand in every gear, ``(G, …, T)`` (:func:`qsim.stages.shift_map.demand_fraction`):
-    the wheel power of the road load without the gear-dependent rotating inertia, over the engine's
-    full-load power at the speed each gear gives it (between idle and the maximum speed)."""
+    the wheel power of the road load in that gear (its rotating inertia included), over the constant
+    efficiencies of final drive and gear (a loss map's losses are left out), over the engine's
+    full-load power at the speed the gear gives it (between idle and the maximum speed)."""
     e = required(veh, veh.engine, "engine")
-    fixed = veh.road.fixed_rotating_mass_kg
-    road = replace(veh.road, rotating_mass_kg=float(np.min(veh.road.rotating_mass_kg)) if fixed is None else fixed)
+    ratios, road, gearbox = candidates(veh, iv)
     rl = road_load(road, iv.speed_mps, iv.accel_mps2, iv.grade_rad, iv.wind_mps)
     wh = wheel(veh.wheel, rl.total_force_n, iv.speed_mps)
-    ratios = veh.gear_ratios.reshape((-1,) + (1,) * np.ndim(iv.speed_mps))
     w = np.clip(wh.speed_radps * veh.final_drive_ratio * ratios, e.idle_speed_radps, e.max_speed_radps)
     full = e.max_torque(w) * e.torque_scale * w
-    return sm.demand_fraction(wh.torque_nm * wh.speed_radps, full)
+    eta = np.asarray(veh.final_drive.efficiency) * np.asarray(gearbox.efficiency)
+    return sm.demand_fraction(wh.torque_nm * wh.speed_radps / eta, full)
 
 
 def shift_gears(veh: Vehicle, iv: Intervals) -> NDArray[np.intp]:

@@ -15,7 +15,9 @@ hysteresis whatever the ratio steps.
 The gear is a state (:func:`sequence`, one small sequential function, compiled when numba is in use:
 :mod:`qsim.kernels.shift`), stepped per interval: at a stop the box is in first gear; otherwise,
 once the gear has been held for the minimum time, it shifts up one gear where the speed is at or
-above the upshift line, down one gear where it is below the downshift line. The lines are evaluated
+above the upshift line, down one gear where it is below the downshift line; at full demand in the
+current gear (it cannot deliver) a kick-down does not wait for the minimum time and skips gears
+until one can deliver (or the downshift line of the next is not reached). The lines are evaluated
 for every interval in array passes (:func:`thresholds`) before the loop.
 """
 
@@ -81,10 +83,11 @@ def thresholds(p: ShiftMapParams, demand: F64) -> tuple[F64, F64]:
     return up * p.speed_scale, down * p.speed_scale
 
 
-def sequence(up: Any, down: Any, speed: Any, dt: Any, min_time: float, n_gears: int, out: Any) -> None:
+def sequence(up: Any, down: Any, kick: Any, speed: Any, dt: Any, min_time: float, n_gears: int, out: Any) -> None:
     """The shift state machine over one row of intervals: ``out[k]`` = gear index (0-based) of interval
-    k (the module text). ``up``/``down``: ``[pair][k]`` thresholds; plain Python lists on the array
-    path (fast to index), arrays when compiled (the same source, :mod:`qsim.kernels.shift`)."""
+    k (the module text). ``up``/``down``: ``[pair][k]`` thresholds, ``kick``: ``[gear][k]`` full demand
+    (a kick-down may come before the minimum time); plain Python lists on the array path (fast to
+    index), arrays when compiled (the same source, :mod:`qsim.kernels.shift`)."""
     g = 0
     held = min_time  # a start from rest may shift at once
     for k in range(len(speed)):
@@ -93,13 +96,16 @@ def sequence(up: Any, down: Any, speed: Any, dt: Any, min_time: float, n_gears: 
             if g != 0:
                 held = 0.0
             g = 0
-        elif held >= min_time:
-            if g < n_gears - 1 and v >= up[g][k]:
-                g += 1
-                held = 0.0
-            elif g > 0 and v < down[g - 1][k]:
+        elif held >= min_time and g < n_gears - 1 and v >= up[g][k]:
+            g += 1
+            held = 0.0
+        elif kick[g][k] and g > 0 and v < down[g - 1][k]:
+            while kick[g][k] and g > 0 and v < down[g - 1][k]:  # a kick-down skips gears
                 g -= 1
-                held = 0.0
+            held = 0.0
+        elif held >= min_time and g > 0 and v < down[g - 1][k]:
+            g -= 1
+            held = 0.0
         out[k] = g
         held += dt[k]
 
@@ -113,20 +119,23 @@ def gears(p: ShiftMapParams, speed_mps: F64, dt_s: F64, demand: F64, n_gears: in
     v = np.broadcast_to(np.asarray(speed_mps, dtype=float), shape)
     up, down = thresholds(p, np.broadcast_to(demand, (np.shape(demand)[0],) + shape))
     up, down = np.broadcast_to(up, (up.shape[0],) + shape), np.broadcast_to(down, (down.shape[0],) + shape)
+    kick = np.broadcast_to(np.asarray(demand) >= 1.0, (np.shape(demand)[0],) + shape)
     dt = np.broadcast_to(np.asarray(dt_s, dtype=float), shape[-1:])
     out = np.empty(shape, dtype=np.intp)
     rows = int(np.prod(shape[:-1])) if len(shape) > 1 else 1
     v2, up2, down2 = v.reshape(rows, -1), up.reshape(up.shape[0], rows, -1), down.reshape(down.shape[0], rows, -1)
+    kick2 = kick.reshape(kick.shape[0], rows, -1)
     o2 = out.reshape(rows, -1)
     for r in range(rows):
         if compiled is not None:
             row = np.empty(shape[-1], dtype=np.intp)
-            compiled(np.ascontiguousarray(up2[:, r]), np.ascontiguousarray(down2[:, r]), np.ascontiguousarray(v2[r]),
+            compiled(np.ascontiguousarray(up2[:, r]), np.ascontiguousarray(down2[:, r]),
+                     np.ascontiguousarray(kick2[:, r]), np.ascontiguousarray(v2[r]),
                      np.ascontiguousarray(dt), float(p.min_time_in_gear_s), n_gears, row)
             o2[r] = row
         else:
             row_l = [0] * shape[-1]
-            sequence(up2[:, r].tolist(), down2[:, r].tolist(), v2[r].tolist(), dt.tolist(),
+            sequence(up2[:, r].tolist(), down2[:, r].tolist(), kick2[:, r].tolist(), v2[r].tolist(), dt.tolist(),
                      float(p.min_time_in_gear_s), n_gears, row_l)
             o2[r] = row_l
     return out

@@ -35,6 +35,13 @@ def test_minimum_time_in_gear():
     assert _gears(p, [12, 12, 12, 6, 6, 6]) == [1, 1, 2, 2, 1, 1]
     # with 0.5 s intervals the same 2 s are four intervals
     assert _gears(p, [12] * 6, dt=0.5) == [1, 1, 1, 1, 2, 2]
+    # a kick-down (full demand in the current gear) does not wait: 3rd at 6 m/s, demand 1 in 3rd
+    d = np.zeros((3, 4))
+    d[2, 3] = 1.0
+    assert sm.gears(p, np.array([12.0, 12.0, 12.0, 6.0]), np.ones(4), d, 3).tolist() == [1, 1, 2, 1]
+    # and skips gears while the next lower one cannot deliver either (full demand in 2nd too, 2.5 m/s < 3)
+    d[1, 3] = 1.0
+    assert sm.gears(p, np.array([12.0, 12.0, 12.0, 2.5]), np.ones(4), d, 3).tolist() == [1, 1, 2, 0]
 
 
 def test_a_stop_returns_to_first_gear_whatever_the_time_in_gear():
