@@ -120,22 +120,22 @@ def gears(p: ShiftMapParams, speed_mps: F64, dt_s: F64, demand: F64, n_gears: in
     up, down = thresholds(p, np.broadcast_to(demand, (np.shape(demand)[0],) + shape))
     up, down = np.broadcast_to(up, (up.shape[0],) + shape), np.broadcast_to(down, (down.shape[0],) + shape)
     kick = np.broadcast_to(np.asarray(demand) >= 1.0, (np.shape(demand)[0],) + shape)
-    dt = np.broadcast_to(np.asarray(dt_s, dtype=float), shape[-1:])
     out = np.empty(shape, dtype=np.intp)
     rows = int(np.prod(shape[:-1])) if len(shape) > 1 else 1
     v2, up2, down2 = v.reshape(rows, -1), up.reshape(up.shape[0], rows, -1), down.reshape(down.shape[0], rows, -1)
     kick2 = kick.reshape(kick.shape[0], rows, -1)
+    dt2 = np.broadcast_to(np.asarray(dt_s, dtype=float), shape).reshape(rows, -1)
     o2 = out.reshape(rows, -1)
     for r in range(rows):
         if compiled is not None:
             row = np.empty(shape[-1], dtype=np.intp)
             compiled(np.ascontiguousarray(up2[:, r]), np.ascontiguousarray(down2[:, r]),
                      np.ascontiguousarray(kick2[:, r]), np.ascontiguousarray(v2[r]),
-                     np.ascontiguousarray(dt), float(p.min_time_in_gear_s), n_gears, row)
+                     np.ascontiguousarray(dt2[r]), float(p.min_time_in_gear_s), n_gears, row)
             o2[r] = row
         else:
             row_l = [0] * shape[-1]
-            sequence(up2[:, r].tolist(), down2[:, r].tolist(), kick2[:, r].tolist(), v2[r].tolist(), dt.tolist(),
+            sequence(up2[:, r].tolist(), down2[:, r].tolist(), kick2[:, r].tolist(), v2[r].tolist(), dt2[r].tolist(),
                      float(p.min_time_in_gear_s), n_gears, row_l)
             o2[r] = row_l
     return out

@@ -95,7 +95,13 @@ def test_each_stage_balances_its_own_power(loaded, vehicle):
         if f.engine is not None:
             e = f.engine
             np.testing.assert_allclose(e.fuel_power_w - e.torque_nm * e.speed_radps, f.power_w["engine"], **close)
-        if f.clutch is not None:
+        if f.converter is not None:  # an automatic: pump power = turbine power + converter loss
+            c = f.converter
+            np.testing.assert_allclose(c.pump_torque_nm * c.pump_speed_radps - c.turbine_torque_nm
+                                       * gb.input_speed_radps, f.power_w["torque_converter"], **close)
+            np.testing.assert_allclose((c.turbine_torque_nm - gb.input_torque_nm) * gb.input_speed_radps,
+                                       np.where(c.decoupled, 0.0, c.creep_brake_w), **close)
+        elif f.clutch is not None:
             cl = f.clutch
             shut = ~cl.open
             slip = (cl.torque_nm * (cl.engine_speed_radps - gb.input_speed_radps))[shut]
