@@ -22,6 +22,7 @@ TR_STALL, NU_COUPLING, K_STALL, NU_FLAT = 2.0, 0.87, 17.0, 0.6
 NU = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.87,
       0.9, 0.93, 0.95, 0.97)
 
+#: what maps/SOURCES.md says of the file (the bundled maps are plain CSV files)
 HEADER = """# TC_GENERIC: a generic torque-converter characteristic (labelled generic: no particular converter).
 # Written by scripts/make_generic_converter.py (its docstring gives the derivation and the sources):
 # TR = 2.0 at stall falling linearly to 1.0 at the coupling point 0.87, then 1.0; K = 17 rad/s per sqrt(N m)
@@ -37,7 +38,7 @@ def main() -> None:
     k = 1.0 / np.sqrt(cap)
     rows = [f"{a!r},{float(b)!r},{float(c)!r}" for a, b, c in zip(NU, tr, k, strict=True)]
     out = Path(__file__).resolve().parents[1] / "maps" / "TC_GENERIC.csv"
-    out.write_text(HEADER + "speed_ratio,torque_ratio,k_factor_radps_per_sqrtnm\n" + "\n".join(rows) + "\n",
+    out.write_text("speed_ratio,torque_ratio,k_factor_radps_per_sqrtnm\n" + "\n".join(rows) + "\n",
                    encoding="utf-8")
 
 

@@ -146,3 +146,27 @@ def test_bad_input_is_one_error_line_naming_the_key(tmp_path, changes, curve, wh
         changes = {**changes, "torque_converter.curve": "bad_tc.csv"}
     path = write_toml(tmp_path / "bad.toml", merge(merge(CONV_BASE, AUTOMATIC), changes))
     _check_error(CliRunner().invoke(cli, ["run", str(path), "udds"]), what)
+
+
+# the 2018 Camry LE's EPA label, mpg (fueleconomy.gov; the brief of issue 22)
+CAMRY_LABEL = {"city_adjusted_mpg": 29.0, "highway_adjusted_mpg": 41.0, "combined_adjusted_mpg": 34.0}
+
+
+def test_the_bundled_camry_like_sedan_is_within_5_percent_of_its_label():
+    from qsim.studies.label import label
+
+    got = {f["key"]: f["value"] for f in label("camry_2018_at8")["figures"]}
+    for key, value in CAMRY_LABEL.items():
+        assert got[key] == pytest.approx(value, rel=0.05), (key, got[key])
+
+
+def test_the_camry_engine_map_has_the_published_peak_figures():
+    veh = qsim.load_vehicle("camry_2018_at8")
+    e = veh.engine
+    assert float(np.max(e.max_torque(e.max_torque.x))) == pytest.approx(249.0, rel=1e-12)  # A25A-FKS: 249 N·m
+    assert veh.derived["engine_peak_power_w"] == pytest.approx(151e3, rel=0.05)  # 151 kW rated (157.5 here)
+    m = e.fuel_map
+    ww, tt = np.meshgrid(m.x, m.y, indexing="ij")
+    ok = (tt > 0) & (tt <= e.max_torque(ww) * (1 + 1e-9))
+    eta = np.where(ok, tt * ww / (m(ww, tt) * 1e-3 * e.lhv_jpkg), 0.0)
+    assert float(eta.max()) == pytest.approx(0.40, abs=2e-3)  # Toyota: 40 % peak brake efficiency
