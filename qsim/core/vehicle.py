@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # type names only: a battery-electric run never loads the eng
     from qsim.powertrains.power_net import PowerNetParams
     from qsim.stages.auxiliaries import AuxParams
     from qsim.stages.converter import AutomaticParams
+    from qsim.stages.cvt import CvtParams
     from qsim.stages.engine import EngineParams
     from qsim.stages.genset import GensetParams
     from qsim.stages.shift_map import ShiftMapParams
@@ -67,6 +68,7 @@ class Vehicle:
     power_net: PowerNetParams | None = None  # conventional with [power_net]
     automatic: AutomaticParams | None = None  # conventional with [torque_converter]: an automatic gearbox
     shift_map: ShiftMapParams | None = None  # gearbox.shift = 'shift_map'
+    cvt: CvtParams | None = None  # gearbox.model = 'cvt' (gear_ratios: its candidate ratios)
     # what the passes derive from the parameters once per vehicle (the gear candidates, the compiled
     # passes' arguments): not a parameter (no __init__ argument, so dataclasses.replace starts afresh)
     memo: dict[str, Any] = field(default_factory=dict, init=False, repr=False, compare=False)

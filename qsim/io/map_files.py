@@ -92,6 +92,21 @@ def converter_curves(path: str, mtime: float, k_scale: float = 1.0):  # -> qsim.
                        fix="correct the converter characteristic") from None
 
 
+@lru_cache(maxsize=32)
+def cvt_efficiency(path: str, mtime: float) -> Map2D:
+    """A CVT's efficiency over ratio × input torque (ratio, torque_nm, efficiency), in (0, 1]."""
+    cols = read_table(Path(path), ("ratio", "torque_nm", "efficiency"))
+    r, t, eta = grid_from_long(cols["ratio"], cols["torque_nm"], cols["efficiency"], ("ratio", "torque_nm", "efficiency"),
+                               path)
+    bad = ~((eta > 0.0) & (eta <= 1.0))
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise MapError(f"gearbox.efficiency_map: efficiency {eta[i, j]:g} at ratio={r[i]:g}, torque_nm={t[j]:g} "
+                       f"is outside (0, 1]", file=path, fix="efficiencies must be in (0, 1]")
+    frozen(r, t, eta)
+    return Map2D(r, t, eta, x_name="ratio", y_name="torque_nm", z_name="efficiency", source=path)
+
+
 BATTERY_COLUMNS = ("temperature_c", "soc", "ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah",
                    "coulombic_efficiency")
 

@@ -163,7 +163,13 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
         mass = rl.test_mass_kg + ch.cargo_mass_kg + ch.driver_mass_kg
 
     gb = spec.gearbox
-    if gb is not None:
+    cvt = None
+    if gb is not None and gb.model == "cvt":
+        ratios, cvt = _cvt(gb, base)
+        eff = np.full(ratios.size, float(gb.efficiency))  # (a CVT's efficiency is one number: schema)
+        gearbox = GearStageParams(efficiency=eff, spin_loss_w=gb.spin_loss_w)
+        shift, upshift, j_gb = gb.shift, None, gb.inertia_kgm2
+    elif gb is not None:
         ratios = np.asarray(gb.ratios, dtype=float)
         eff = np.asarray(gb.efficiency if isinstance(gb.efficiency, list) else [gb.efficiency] * ratios.size)
         loss_map = None
@@ -181,7 +187,7 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
         shift, upshift, j_gb = "min_fuel", None, 0.0
     automatic = _automatic(spec.torque_converter, gb, base) if spec.torque_converter is not None else None
     shift_map = None
-    if gb is not None and gb.shift == "shift_map":
+    if gb is not None and gb.shift == "shift_map" and gb.model != "cvt":
         if not pt.engine_drives_wheels:
             raise VehicleError("gearbox.shift = 'shift_map' needs an engine driving the wheels (a conventional car)",
                                fix="choose shift = 'min_fuel', 'schedule' or 'cycle'")
@@ -262,7 +268,21 @@ def _build(spec: schema.VehicleSpec, raw: dict, label: str, base: Path, digest: 
                    regen_max_torque_nm=br.regen_max_torque_nm or np.inf, derived=derived,
                    auxiliaries=aux_from_spec(spec.auxiliaries), generator=generator, genset=genset,
                    control=(spec.control or schema.Control()) if "control" in pt.allows else None,
-                   power_net=_power_net(spec.power_net, base), automatic=automatic, shift_map=shift_map)
+                   power_net=_power_net(spec.power_net, base), automatic=automatic, shift_map=shift_map, cvt=cvt)
+
+
+def _cvt(gb: schema.Gearbox, base: Path):  # -> (ratios, CvtParams)
+    from qsim.stages.cvt import CvtParams, ratio_grid
+
+    assert gb.ratio_min is not None and gb.ratio_max is not None  # (the schema requires them for a CVT)
+    eff_map = None
+    if gb.efficiency_map:
+        p, m = map_files.file_ref(gb.efficiency_map, base, "gearbox.efficiency_map")
+        eff_map = map_files.cvt_efficiency(p, m)
+    v = np.asarray(gb.schedule_speeds_mps, dtype=float) if gb.schedule_speeds_mps else None
+    w = np.asarray(gb.schedule_engine_speeds_radps, dtype=float) if gb.schedule_engine_speeds_radps else None
+    return ratio_grid(gb.ratio_min, gb.ratio_max, gb.ratio_steps), CvtParams(
+        efficiency_map=eff_map, schedule_speeds_mps=v, schedule_engine_speeds_radps=w)
 
 
 def _automatic(t: schema.TorqueConverter, gb: schema.Gearbox | None, base: Path):  # -> AutomaticParams

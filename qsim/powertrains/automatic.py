@@ -1,5 +1,6 @@
 """An automatic gearbox in the conventional chain: the shift map's gears, the lock-up schedule, and
-the torque converter with the hydraulic pump in place of the clutch.
+the torque converter with the hydraulic pump in place of the clutch; a CVT's ratio schedule and
+efficiency.
 
 Sequencing only: the physics is in :mod:`qsim.stages.converter` and :mod:`qsim.stages.shift_map`.
 """
@@ -18,9 +19,12 @@ from qsim.kernels import choice as kernels
 from qsim.kernels.compile import arrays, masks
 from qsim.powertrains.common import candidates
 from qsim.stages import converter as tc
+from qsim.stages import cvt as cvt_stage_module
 from qsim.stages import shift_map as sm
 from qsim.stages.clutch import ClutchFlow
 from qsim.stages.converter import AutomaticParams, ConverterFlow
+from qsim.stages.cvt import CvtParams
+from qsim.stages.driveline import GearStageParams
 from qsim.stages.roadload import road_load
 from qsim.stages.wheel import wheel
 
@@ -46,6 +50,18 @@ def shift_gears(veh: Vehicle, iv: Intervals) -> NDArray[np.intp]:
     """The shift map's gear index per interval (:func:`qsim.stages.shift_map.gears`)."""
     p = required(veh, veh.shift_map, "gearbox.shift_map")
     return sm.gears(p, iv.speed_mps, iv.dt_s, demand(veh, iv), veh.gear_ratios.size, kernels.shift_sequencer())
+
+
+def cvt_schedule(veh: Vehicle, iv: Intervals) -> NDArray[np.intp]:
+    """A CVT's ratio index per interval from its engine-speed schedule (:func:`qsim.stages.cvt.schedule_index`)."""
+    p = required(veh, veh.cvt, "gearbox (cvt)")
+    return cvt_stage_module.schedule_index(p, veh.gear_ratios, iv.speed_mps, float(veh.wheel.radius_m),
+                                           float(veh.final_drive_ratio))
+
+
+def cvt_stage(p: CvtParams, gearbox: GearStageParams, ratio: F64, output_torque_nm: F64) -> GearStageParams:
+    """The gearbox stage with the CVT's efficiency at each ratio and the torque it carries."""
+    return with_fields(gearbox, efficiency=cvt_stage_module.efficiency(p, ratio, output_torque_nm))
 
 
 def gear_index(veh: Vehicle, iv: Intervals, known: NDArray[np.intp] | None) -> NDArray[np.intp]:

@@ -63,11 +63,16 @@ def driveline(veh: Vehicle, iv: Intervals,
     e = required(veh, veh.engine, "engine")
     lv = (lambda w: 0.0) if lv_shaft_w is None else lv_shaft_w
     auto = veh.automatic  # an automatic gearbox: a torque converter in place of the clutch
-    known, gear_ratio, road, gearbox = gears(veh, iv)  # known: None when the gears are candidates
+    known: NDArray[np.intp] | None
+    if veh.cvt is not None and veh.shift == "schedule":  # a CVT's engine-speed schedule
+        known = automatic.cvt_schedule(veh, iv)
+        gear_ratio, road, gearbox = in_gear(veh, known)
+    else:
+        known, gear_ratio, road, gearbox = gears(veh, iv)  # known: None when the gears are candidates
     if known is None and veh.shift_map is not None:  # the shift map's gears (a cycle's gear column wins)
         known = automatic.shift_gears(veh, iv)
         gear_ratio, road, gearbox = in_gear(veh, known)
-    if known is None and lv_shaft_w is None and auto is None:  # min_fuel: the compiled choice, if on, fixes the gears first
+    if known is None and lv_shaft_w is None and auto is None and veh.cvt is None:  # min_fuel: the compiled choice, if on, fixes the gears first
         chooser = kernels.gear_chooser()
         chosen = None if chooser is None else chooser(veh, iv)
         if chosen is not None:
@@ -94,6 +99,8 @@ def driveline(veh: Vehicle, iv: Intervals,
                                wheel_torque_limit(gearbox, gear_ratio, np.minimum(t_drag_gb, 0.0)))
     br = brake_stage.split(veh.brakes, wh.torque_nm, wh.speed_radps, iv.speed_mps, t_lim)
     fd = gear_stage(veh.final_drive, veh.final_drive_ratio, br.drive_torque_nm, wh.speed_radps)
+    if veh.cvt is not None and veh.cvt.efficiency_map is not None:  # a CVT's efficiency at its torque
+        gearbox = automatic.cvt_stage(veh.cvt, gearbox, gear_ratio, fd.input_torque_nm)
     gb = gear_stage(gearbox, gear_ratio, fd.input_torque_nm, fd.input_speed_radps)
     cf = None
     if auto is None:
@@ -218,7 +225,7 @@ def with_power_net(veh: Vehicle, pn: PowerNetParams, iv: Intervals) -> Flows:
 
 POWERTRAIN = Powertrain(
     name="conventional", evaluate=evaluate, summary=None,
-    description="conventional: engine, clutch and gearbox (or torque converter and automatic gearbox)",
+    description="conventional: engine, clutch and gearbox (or torque converter and automatic gearbox, or a CVT)",
     requires=("engine", "gearbox"), allows=("power_net", "torque_converter"),
     electric_traction=False, fuelled=True, battery_only=False, engine_drives_wheels=True,
     strategies=(), stacks=lambda veh: True, compiled_totals=False,

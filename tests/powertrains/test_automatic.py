@@ -170,3 +170,86 @@ def test_the_camry_engine_map_has_the_published_peak_figures():
     ok = (tt > 0) & (tt <= e.max_torque(ww) * (1 + 1e-9))
     eta = np.where(ok, tt * ww / (m(ww, tt) * 1e-3 * e.lhv_jpkg), 0.0)
     assert float(eta.max()) == pytest.approx(0.40, abs=2e-3)  # Toyota: 40 % peak brake efficiency
+
+
+# ------------------------------------------------------------------------------------------- CVT
+
+CVT = {"gearbox": {"model": "cvt", "ratio_min": 0.4, "ratio_max": 2.5, "ratio_steps": 41, "efficiency": 0.9},
+       "final_drive.ratio": 5.5}
+
+
+def _cvt(tmp_path, changes=None, name="cvt.toml"):
+    conventional_file(tmp_path)
+    (tmp_path / "cvt_eff.csv").write_text("ratio,torque_nm,efficiency\n0.4,0,0.85\n0.4,200,0.93\n"
+                                          "2.5,0,0.81\n2.5,200,0.89\n", encoding="utf-8")
+    return qsim.load_vehicle(write_toml(tmp_path / name, merge(merge(CONV_BASE, CVT), changes)))
+
+
+SCHEDULE = {"gearbox.shift": "schedule", "gearbox.schedule_speeds_mps": [0.0, 10.0, 30.0],
+            "gearbox.schedule_engine_speeds_radps": [120.0, 150.0, 220.0]}
+
+
+def test_a_cvt_on_its_schedule_by_hand(tmp_path):
+    from builders import cycle
+
+    veh = _cvt(tmp_path, SCHEDULE)
+    ratios = np.geomspace(2.5, 0.4, 41)
+    np.testing.assert_allclose(veh.gear_ratios, ratios, rtol=1e-15)
+    # cruising at 20 m/s: the schedule asks 185 rad/s, ratio 185·0.3/(20·5.5) = 0.5045; the grid's nearest (in log)
+    r = qsim.simulate(veh, cycle([0.0, 10.0, 20.0], [20.0, 20.0, 20.0]))
+    target = 185.0 * 0.3 / (20.0 * 5.5)
+    k = int(np.argmin(np.abs(np.log(ratios) - np.log(target))))
+    np.testing.assert_array_equal(r.flows.gear, k + 1)
+    w_e = 20.0 / 0.3 * 5.5 * ratios[k]
+    np.testing.assert_allclose(r.flows.engine.speed_radps, w_e, rtol=1e-12)
+    # constant efficiency 0.9: the gearbox loss is the output power × (1/0.9 − 1)
+    p_out = r.flows.final_drive.input_torque_nm * r.flows.final_drive.input_speed_radps
+    np.testing.assert_allclose(r.flows.power_w["gearbox"], p_out * (1 / 0.9 - 1), rtol=1e-12)
+
+
+def test_a_cvt_efficiency_map_by_hand(tmp_path):
+    from builders import cycle
+
+    veh = _cvt(tmp_path, {**SCHEDULE, "gearbox.efficiency_map": "cvt_eff.csv"})
+    r = qsim.simulate(veh, cycle([0.0, 10.0, 20.0], [20.0, 20.0, 20.0]))
+    fd = r.flows.final_drive
+    ratio = veh.gear_ratios[r.flows.gear[0] - 1]
+    t_in = fd.input_torque_nm[0] / ratio  # the torque the belt carries
+    # bilinear over ratio × torque on the 2 × 2 map
+    a, b = (ratio - 0.4) / 2.1, t_in / 200.0
+    eta = (1 - a) * ((1 - b) * 0.85 + b * 0.93) + a * ((1 - b) * 0.81 + b * 0.89)
+    p_out = fd.input_torque_nm[0] * fd.input_speed_radps[0]
+    assert r.flows.power_w["gearbox"][0] == pytest.approx(p_out * (1 / eta - 1), rel=1e-12)
+
+
+@pytest.mark.parametrize("launch", ["clutch", "converter"])
+def test_a_cvt_closes_the_audit_on_every_bundled_cycle(tmp_path, launch):
+    changes = {"gearbox.efficiency_map": "cvt_eff.csv"}
+    if launch == "converter":
+        changes["torque_converter"] = {"lockup_min_gear": 1, "lockup_min_speed_mps": 4.0}
+    veh = _cvt(tmp_path, changes)
+    for cyc in bundled_names("cycles"):
+        r = qsim.simulate(veh, cyc)
+        p = r.flows.power_w
+        per_interval = sum(p[k] for k in p if k in SOURCES) - sum(p[k] for k in p if k in SINKS)
+        assert np.all(np.abs(per_interval) <= 1e-9 * sum(np.abs(p[k]) for k in p) + 1e-9), cyc
+        assert ("torque_converter" in p) == (launch == "converter")
+        assert np.all(np.asarray(p["gearbox"]) >= -1e-9)
+
+
+def test_the_cvt_on_its_optimal_line_beats_its_schedule(tmp_path):
+    optimal = qsim.simulate(_cvt(tmp_path), "udds")
+    scheduled = qsim.simulate(_cvt(tmp_path, SCHEDULE, "s.toml"), "udds")
+    assert optimal.summary()["trace_miss_s"] == 0 and scheduled.summary()["trace_miss_s"] == 0
+    assert _fuel(optimal) < _fuel(scheduled)
+
+
+@pytest.mark.parametrize("changes, what", [
+    ({"gearbox.ratio_min": 2.5, "gearbox.ratio_max": 0.4}, "gearbox.ratio_min (2.5) must be below gearbox.ratio_max (0.4)"),
+    ({"gearbox.ratio_min": 1.0, "gearbox.ratio_max": 1.0}, "gearbox.ratio_min (1) must be below gearbox.ratio_max (1)"),
+    ({"gearbox.ratios": [3.0, 1.0]}, "not gearbox.ratios"),
+])
+def test_bad_cvt_input_is_one_error_line(tmp_path, changes, what):
+    conventional_file(tmp_path)
+    path = write_toml(tmp_path / "bad.toml", merge(merge(CONV_BASE, CVT), changes))
+    _check_error(CliRunner().invoke(cli, ["run", str(path), "udds"]), what)
