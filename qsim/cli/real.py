@@ -246,6 +246,11 @@ def perf(vehicle, grade_speed_kmh, grade, fmt):
     t.add_row("top speed", f"{_fmt(kmh(s['top_speed_mps']), '.1f')} km/h")
     t.add_row(f"max grade at {grade_speed_kmh:g} km/h", f"{_fmt(None if s['max_grade'] is None else 100 * s['max_grade'], '.1f')} %")
     t.add_row(f"top speed on {100 * grade:g} % grade", f"{_fmt(kmh(s['speed_on_grade_mps']), '.1f')} km/h")
+    if "launch_torque_multiplication" in s:  # an automatic: its converter at a full-load launch
+        t.add_row("converter stall speed", f"{_fmt(s['stall_speed_radps'] * 30 / 3.141592653589793, '.0f')} rpm")
+        t.add_row("converter torque multiplication at launch",
+                  f"{_fmt(s['launch_torque_multiplication'], '.2f')} × ({_fmt(s['launch_engine_torque_nm'], '.0f')} → "
+                  f"{_fmt(s['launch_turbine_torque_nm'], '.0f')} N·m)")
     Console().print(t)
 
 

@@ -10,7 +10,11 @@ backward chain) the most the powertrain can put on the road at vehicle speed ``v
   battery's limit is taken as available for the whole run);
 * combustion: the engine's full-load torque ``T_max(ω_e)`` less the accessory torque, for
   ``ω_idle ≤ ω_e ≤ ω_max``; below, in first gear, a slipping-clutch launch with the engine held at
-  the speed of its peak torque (a performance launch), transmitting that torque;
+  the speed of its peak torque (a performance launch), transmitting that torque; with a torque
+  converter (an automatic), in every gear the larger of the locked converter's torque and the open
+  converter's at full load (:func:`converter_launch`: the engine settles where the converter absorbs
+  its full-load torque, the turbine gets ``TR(ν)`` times it — the torque multiplication at launch;
+  the lock-up schedule is not applied: the best of the two, as a driver's full-throttle run gets);
 
 carried through gearbox and final drive to the wheel (driveline inverted as in
 :mod:`qsim.studies.forward`) and capped by the adhesion limit ``μ·m_driven·g``. The best gear at each
@@ -78,6 +82,7 @@ class Performance:
     grade: float
     speed_on_grade_mps: F64  # top speed on `grade`
     envelope: Envelope
+    launch: dict[str, float] | None = None  # an automatic's converter at a full-load launch (:func:`launch`)
 
     def summary(self, i: int = 0) -> dict[str, Any]:
         def f(x):
@@ -86,7 +91,8 @@ class Performance:
         return {"vehicle": self.vehicle, "t_0_100_kmh_s": f(self.t_0_100_kmh_s), "t_0_60_mph_s": f(self.t_0_60_mph_s),
                 "quarter_mile_s": f(self.quarter_mile_s), "quarter_mile_speed_mps": f(self.quarter_mile_speed_mps),
                 "top_speed_mps": f(self.top_speed_mps), "grade_speed_mps": self.grade_speed_mps,
-                "max_grade": f(self.max_grade), "grade": self.grade, "speed_on_grade_mps": f(self.speed_on_grade_mps)}
+                "max_grade": f(self.max_grade), "grade": self.grade, "speed_on_grade_mps": f(self.speed_on_grade_mps),
+                **(self.launch or {})}
 
 
 def _gears(veh: Vehicle, nd: int):
@@ -137,6 +143,11 @@ def envelope(vehicle: Vehicle | str, speed_mps: F64, grade_rad: float | F64 = 0.
         w_e = np.where(first & (w_in < w_peak), w_peak, w_in)  # first-gear launch on a slipping clutch
         ok = (w_e >= e.idle_speed_radps) & (w_e <= e.max_speed_radps)
         t_in = np.where(ok, np.maximum(e.max_torque(w_e) * e.torque_scale - c.const_load_w / w_e, 0.0), 0.0)
+        if veh.automatic is not None:  # a torque converter: in every gear, open (multiplying) or locked
+            locked_ok = (w_in >= e.idle_speed_radps) & (w_in <= e.max_speed_radps)
+            t_locked = np.where(locked_ok, np.maximum(e.max_torque(w_in) * e.torque_scale - c.const_load_w
+                                                      / np.maximum(w_in, 1e-9), 0.0), 0.0)
+            t_in = np.maximum(t_locked, converter_launch(veh, w_in, c.const_load_w)[0])
     t_w = wheel_torque(c, t_in, w_w)
     f = t_w / c.radius_m
     if veh.wheel.adhesion_coefficient is not None:
@@ -177,6 +188,47 @@ def _cross(x: F64, y: F64, level: float) -> F64:
     y0, y1 = (np.take_along_axis(y, j[..., None], -1)[..., 0] for j in (k0, k))
     frac = np.where(x1 > x0, (level - x0) / np.where(x1 > x0, x1 - x0, 1.0), 0.0)
     return np.where(above.any(axis=-1), y0 + frac * (y1 - y0), np.nan)
+
+
+def converter_launch(veh: Vehicle, turbine_speed_radps: F64, const_load_w: float) -> tuple[F64, F64, F64]:
+    """(turbine torque, pump torque, pump speed) of an open torque converter at full load for the
+    turbine's speed: the pump speed where the converter absorbs what the engine gives,
+    ``C(ω_t/ω_p)·ω_p²/k² = T_max(ω_p) − P_const/ω_p`` (an increasing difference: solved by
+    :func:`qsim.core.solve.solve_increasing`), the turbine torque ``TR(ν)·T_p``; zero where the
+    converter cannot take the engine's torque at any pump speed above the turbine's."""
+    from qsim.stages.converter import NU_END
+
+    e, a = veh.engine, veh.automatic
+    assert e is not None and a is not None
+    c, k2 = a.curves, np.asarray(a.k_scale, dtype=float) ** 2
+    w_t = np.asarray(turbine_speed_radps, dtype=float)
+
+    def avail(w: F64) -> F64:
+        return np.maximum(e.max_torque(w) * e.torque_scale - const_load_w / w, 0.0)
+
+    def excess(w: F64) -> F64:  # absorbed − available: increasing in the pump speed
+        return np.interp(w_t / w, c.nu, c.capacity) / k2 * w * w - avail(w)
+
+    lo = np.broadcast_to(np.maximum(w_t / NU_END, e.idle_speed_radps), np.shape(w_t))
+    hi = np.full(np.shape(lo), float(e.max_speed_radps))
+    w_p = solve_increasing(excess, np.zeros(np.shape(lo)), lo, np.maximum(hi, lo))
+    t_p = np.interp(w_t / w_p, c.nu, c.capacity) / k2 * w_p * w_p
+    ok = (lo < hi) & (excess(lo) <= 0.0)  # (else: the converter would absorb more than the engine gives)
+    t_p = np.where(ok, np.minimum(t_p, avail(w_p)), 0.0)
+    return np.interp(w_t / w_p, c.nu, c.torque_ratio) * t_p, t_p, w_p
+
+
+def launch(vehicle: Vehicle | str) -> dict[str, float] | None:
+    """An automatic's full-load launch from rest in first gear through the open converter: the stall
+    speed, the engine (pump) torque, the turbine torque and their ratio (the converter's torque
+    multiplication); ``None`` without a converter."""
+    veh = load_vehicle(vehicle)
+    if veh.automatic is None:
+        return None
+    const = _stage_params(veh).const_load_w
+    t_t, t_p, w_p = (float(np.ravel(x)[0]) for x in converter_launch(veh, np.zeros(1), const))
+    return {"stall_speed_radps": w_p, "launch_engine_torque_nm": t_p, "launch_turbine_torque_nm": t_t,
+            "launch_torque_multiplication": t_t / t_p if t_p > 0 else float("nan")}
 
 
 def performance(vehicle: Vehicle | str, *, grade_speed_mps: float = 30 * KMH, grade: float = 0.06,
@@ -220,4 +272,4 @@ def performance(vehicle: Vehicle | str, *, grade_speed_mps: float = 30 * KMH, gr
     return Performance(vehicle=veh.name, t_0_100_kmh_s=t100, t_0_60_mph_s=t60, quarter_mile_s=tq,
                        quarter_mile_speed_mps=vq, top_speed_mps=top, grade_speed_mps=grade_speed_mps,
                        max_grade=np.tan(theta), grade=grade, speed_on_grade_mps=_top_speed(v, eg.accel_mps2),
-                       envelope=env)
+                       envelope=env, launch=launch(veh) if np.ndim(veh.road.mass_kg) == 0 else None)

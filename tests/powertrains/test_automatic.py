@@ -253,3 +253,26 @@ def test_bad_cvt_input_is_one_error_line(tmp_path, changes, what):
     conventional_file(tmp_path)
     path = write_toml(tmp_path / "bad.toml", merge(merge(CONV_BASE, CVT), changes))
     _check_error(CliRunner().invoke(cli, ["run", str(path), "udds"]), what)
+
+
+def test_perf_shows_the_converter_multiplying_torque_at_launch(tmp_path):
+    from qsim.studies.performance import envelope, launch
+
+    veh = _car(tmp_path)
+    # the builders' engine: 200 N·m flat, no accessories; the generic converter at stall: T_p = ω_p²/K²
+    got = launch(veh)
+    assert got["launch_engine_torque_nm"] == pytest.approx(200.0, rel=1e-9)
+    assert got["stall_speed_radps"] == pytest.approx(K_STALL * np.sqrt(200.0), rel=1e-9)  # 240 rad/s
+    assert got["launch_torque_multiplication"] == pytest.approx(2.0, rel=1e-12)
+    # the tractive force from rest in first gear: 400 N·m through 1st (4.171, η 0.97) and the final drive
+    env = envelope(veh, np.array([0.0]))
+    assert env.gear[0] == 1
+    assert env.force_n[0] == pytest.approx(400.0 * 4.171 * 0.97 * 3.2 * 0.96 / 0.3, rel=1e-9)
+    # the same car with a clutch (no converter) launches with the engine's 200 N·m only
+    manual = conventional_file(tmp_path, merge(AUTOMATIC, {"torque_converter": None, "gearbox.pump_loss_w": None,
+                                                           "gearbox.pump_loss_w_per_radps": None,
+                                                           "gearbox.pump_loss_w_per_radps2": None}), name="m.toml")
+    assert envelope(qsim.load_vehicle(manual), np.array([0.0])).force_n[0] == pytest.approx(env.force_n[0] / 2,
+                                                                                            rel=1e-9)
+    res = CliRunner().invoke(cli, ["perf", "camry_2018_at8", "--format", "json"])
+    assert res.exit_code == 0 and '"launch_torque_multiplication": 2.0' in res.stdout
