@@ -106,6 +106,9 @@ def cold_starts(commands: dict[str, list[str]], repeats: int) -> dict[str, float
     return {k: statistics.median(v) for k, v in times.items()}
 
 
+AUTOMATIC = "camry_2018_at8"  # a torque-converter automatic with a shift map (issue 22)
+TARGET_AUTOMATIC_RATIO = 2.0  # issue 22: an automatic's conventional run within 2× the manual car's time
+
 TARGET_RUN_S = 1e-3  # issue 2 §9: one UDDS run in-process, battery-electric and conventional car
 TARGET_COLD_S = 0.6  # issue 2 §9: `qsim run` to a table or JSON from a cold start
 ISSUE_NUMPY_IMPORT_S = 0.17  # `import numpy` on this machine, as the issue quotes it beside that target
@@ -120,7 +123,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cold-repeats", type=int, default=9)
     args = ap.parse_args(argv)
     pairs = [("compact_bev", "zoe"), ("bolt_ev_coastdown", "zoe"), ("midsize_conventional", "fusion"),
-             (SCHEDULED, "fusion")]
+             (SCHEDULED, "fusion"), (AUTOMATIC, "fusion")]
     med = interleaved(pairs, args.cycle, args.repeats)
     print(f"One {args.cycle} run in-process: qsim with its array passes (the default) and compiled "
           f"(QSIM_KERNELS=numba, needs qsim[fast]: the battery's SOC solver; the conventional car's min_fuel "
@@ -151,6 +154,12 @@ def main(argv=None) -> int:
                     line += (f"; as a ratio (FASTSim {peer} {ISSUE_FASTSIM_S[peer] * 1e3:.0f} ms when the target was "
                              f"set: ≥ {need:.0f}× needed) {p / q:.1f}×, {'met' if p / q >= need else 'NOT met'}")
                 print(line)
+    for solver, label in (("numpy", "array"), ("numba", "compiled")):  # issue 22: automatic against manual
+        a, m = med.get((AUTOMATIC, solver)), med.get(("midsize_conventional", solver))
+        if a is not None and m is not None:
+            print(f"target automatic ≤ {TARGET_AUTOMATIC_RATIO:g}× the manual car ({label}): {AUTOMATIC} "
+                  f"{a * 1e3:.3f} ms / midsize_conventional {m * 1e3:.3f} ms = {a / m:.2f}×, "
+                  f"{'met' if a / m <= TARGET_AUTOMATIC_RATIO else 'NOT met'}")
     print()
     # what an installed qsim starts from: `pip install` compiles the package's bytecode. Python
     # writes it itself on a first import, but not with PYTHONDONTWRITEBYTECODE set (as in some CI

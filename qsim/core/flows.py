@@ -69,3 +69,4 @@ class Flows:
     hybrid: HybridFlows | None = None
     power_net: PowerNetFlow | None = None  # conventional with [power_net]
     converter: ConverterFlow | None = None  # conventional with [torque_converter] (an automatic)
+    shift_demand: F64 | None = None  # gearbox.shift = 'shift_map': the accelerator demand in the gear used

@@ -77,6 +77,10 @@ class Result:
         if fl.engine is not None:
             cols.update(engine_torque_nm=fl.engine.torque_nm, engine_speed_radps=fl.engine.speed_radps,
                         fuel_rate_gps=fl.engine.fuel_rate_gps, engine_on=fl.engine.on)
+        if fl.converter is not None:  # an automatic: the converter's state
+            cols.update(converter_locked=fl.converter.locked, converter_speed_ratio=fl.converter.speed_ratio)
+        if fl.shift_demand is not None:
+            cols["shift_demand"] = fl.shift_demand
         if fl.battery is not None:
             b = fl.battery
             cols.update(battery_current_a=b.current_a, battery_voltage_v=b.terminal_voltage_v,

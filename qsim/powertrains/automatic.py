@@ -46,10 +46,14 @@ def demand(veh: Vehicle, iv: Intervals) -> F64:
     return sm.demand_fraction(wh.torque_nm * wh.speed_radps / eta, full)
 
 
-def shift_gears(veh: Vehicle, iv: Intervals) -> NDArray[np.intp]:
-    """The shift map's gear index per interval (:func:`qsim.stages.shift_map.gears`)."""
+def shift_gears(veh: Vehicle, iv: Intervals) -> tuple[NDArray[np.intp], F64]:
+    """The shift map's gear index per interval (:func:`qsim.stages.shift_map.gears`) and the demand in
+    that gear."""
     p = required(veh, veh.shift_map, "gearbox.shift_map")
-    return sm.gears(p, iv.speed_mps, iv.dt_s, demand(veh, iv), veh.gear_ratios.size, kernels.shift_sequencer())
+    d = demand(veh, iv)
+    gear = sm.gears(p, iv.speed_mps, iv.dt_s, d, veh.gear_ratios.size, kernels.shift_sequencer())
+    full = np.broadcast_shapes(np.shape(gear), np.shape(d)[1:])
+    return gear, np.take_along_axis(np.broadcast_to(d, (d.shape[0],) + full), np.broadcast_to(gear, full)[None], 0)[0]
 
 
 def cvt_schedule(veh: Vehicle, iv: Intervals) -> NDArray[np.intp]:

@@ -69,8 +69,9 @@ def driveline(veh: Vehicle, iv: Intervals,
         gear_ratio, road, gearbox = in_gear(veh, known)
     else:
         known, gear_ratio, road, gearbox = gears(veh, iv)  # known: None when the gears are candidates
+    shift_demand = None
     if known is None and veh.shift_map is not None:  # the shift map's gears (a cycle's gear column wins)
-        known = automatic.shift_gears(veh, iv)
+        known, shift_demand = automatic.shift_gears(veh, iv)
         gear_ratio, road, gearbox = in_gear(veh, known)
     if known is None and lv_shaft_w is None and auto is None and veh.cvt is None:  # min_fuel: the compiled choice, if on, fixes the gears first
         chooser = kernels.gear_chooser()
@@ -140,7 +141,8 @@ def driveline(veh: Vehicle, iv: Intervals,
         power["friction_brakes"] = friction + cf.creep_brake_w  # the creep the driver's brake holds
     flows = Flows(intervals=iv, road=rl, wheel=wh, brakes=br, final_drive=fd, gearbox=gb,
                   gear=np.where(gearbox_stage.neutral(veh, iv), 0, idx + 1), accessories=acc, limits=limits,
-                  power_w=power, engine=ef, clutch=cl, auxiliaries=aux, converter=cf)
+                  power_w=power, engine=ef, clutch=cl, auxiliaries=aux, converter=cf,
+                  shift_demand=shift_demand)
     return flows, ef, cl
 
 

@@ -33,7 +33,10 @@ PLOT_CAPTIONS = {
     "speed": "Speed trace. Shaded: intervals where the vehicle cannot follow the trace.",
     "power": "Power flows over time: at the wheels (traction, regeneration, friction braking) and in the powertrain.",
     "soc": "Battery state of charge.",
-    "engine_map": "Engine operating points over the BSFC map, with the full-load and closed-throttle curves.",
+    "engine_map": "Engine operating points over the BSFC map, with the full-load and closed-throttle curves "
+                  "(with a torque converter: open-converter points marked apart).",
+    "shift_map": "Shift map: upshift (solid) and downshift (dashed) lines over vehicle speed and accelerator "
+                 "demand, with the operating points by gear (filled: converter locked; hollow: open).",
     "motor_map": "Motor operating points over the efficiency map (motoring above, generating below zero torque).",
     "generator_map": "Generator operating points over its efficiency map (the genset drives it: negative torque).",
     "losses": "Loss breakdown by line, grouped; % of the source energy.",

@@ -107,6 +107,10 @@ def plot_engine_map(data: ResultData):
     ws = cols["engine_speed_radps"][on]
     ts = cols["engine_torque_nm"][on]
     _points(ax, ws, ts, np.asarray(cols["trace_miss"], dtype=bool)[on], "engine on")
+    if "converter_locked" in cols:  # an automatic: the points with the converter open (slipping) apart
+        open_ = ~np.asarray(cols["converter_locked"], dtype=bool)[on]
+        ax.scatter(ws[open_] * RPM_PER_RADPS, ts[open_], s=22, facecolors="none", edgecolors=COLORS["line"],
+                   linewidths=0.9, zorder=5, label=f"converter open ({int(open_.sum())} intervals; else locked)")
     line = _operating_line(data)
     if line is not None:
         ax.plot(line["speed_radps"] * RPM_PER_RADPS, line["torque_nm"], color=COLORS["line"], linewidth=3.0,

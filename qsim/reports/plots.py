@@ -12,7 +12,10 @@ Kinds (:data:`KINDS`):
   and motor electric power; fuel power and engine shaft power).
 * ``soc`` — battery state of charge with the usable window.
 * ``engine_map`` — engine operating points over the BSFC map, max-torque and closed-throttle
-  curves, lines of constant power; a hybrid's optimal operating line when the result carries one.
+  curves, lines of constant power; a hybrid's optimal operating line when the result carries one;
+  with a torque converter, the points with it open marked apart from those with it locked.
+* ``shift_map`` — an automatic's upshift and downshift lines over vehicle speed × demand with the
+  operating points by gear, filled where the converter was locked, hollow where open.
 * ``motor_map`` — motor operating points over its efficiency map (both quadrants) with its
   torque envelope.
 * ``generator_map`` — a series hybrid's generator operating points over its efficiency map.
@@ -35,12 +38,13 @@ from typing import Any
 from qsim.core.errors import OptionError, did_you_mean
 from qsim.io.output import check_output_path
 from qsim.reports.plot_common import require_matplotlib
+from qsim.reports.plot_gearbox import plot_shift_map
 from qsim.reports.plot_losses import loss_bars, plot_losses  # noqa: F401 (loss_bars: part of this API)
 from qsim.reports.plot_maps import plot_engine_map, plot_generator_map, plot_motor_map
 from qsim.reports.plot_traces import plot_power, plot_soc, plot_speed
 from qsim.studies.compare import ResultData, as_result_data
 
-KINDS = ("speed", "power", "soc", "engine_map", "motor_map", "generator_map", "losses")
+KINDS = ("speed", "power", "soc", "engine_map", "shift_map", "motor_map", "generator_map", "losses")
 FORMATS = (".png", ".svg", ".pdf")
 
 
@@ -50,7 +54,7 @@ FORMATS = (".png", ".svg", ".pdf")
 
 def available_kinds(data: ResultData) -> list[str]:
     """The plot kinds that apply to this result (``soc`` needs a battery, the maps their machine)."""
-    needs = {"soc": "soc", "engine_map": "engine_torque_nm", "motor_map": "motor_torque_nm",
+    needs = {"soc": "soc", "engine_map": "engine_torque_nm", "shift_map": "shift_demand", "motor_map": "motor_torque_nm",
              "generator_map": "generator_torque_nm"}
     return [k for k in KINDS if k not in needs or data.has(needs[k])]
 
@@ -62,7 +66,7 @@ def check_kind(kind: str, data: ResultData | None = None) -> None:
         raise OptionError(f"unknown plot kind {kind!r}",
                           fix=(hint + " " if hint else "") + f"use one of {', '.join(KINDS)} or all")
     if data is not None and kind != "all" and kind not in available_kinds(data):
-        what = {"soc": "a battery", "engine_map": "an engine", "motor_map": "a motor",
+        what = {"soc": "a battery", "engine_map": "an engine", "shift_map": "a shift map (gearbox.shift = 'shift_map')", "motor_map": "a motor",
                 "generator_map": "a generator (series hybrid)"}[kind]
         raise OptionError(f"plot kind {kind!r} needs {what}; {data.summary['vehicle']} has none",
                           fix=f"kinds for this result: {', '.join(available_kinds(data))}")
@@ -136,5 +140,6 @@ def plot_result(result_or_table_meta: Any, kind: str, path: str | Path, dpi: int
 
 _DRAW: dict[str, Callable[[ResultData], Any]] = {
     "speed": plot_speed, "power": plot_power, "soc": plot_soc, "engine_map": plot_engine_map,
+    "shift_map": plot_shift_map,
     "motor_map": plot_motor_map, "generator_map": plot_generator_map, "losses": plot_losses,
 }

@@ -276,3 +276,30 @@ def test_perf_shows_the_converter_multiplying_torque_at_launch(tmp_path):
                                                                                             rel=1e-9)
     res = CliRunner().invoke(cli, ["perf", "camry_2018_at8", "--format", "json"])
     assert res.exit_code == 0 and '"launch_torque_multiplication": 2.0' in res.stdout
+
+
+def test_the_plots_and_the_report_show_the_shift_map_and_the_lock_up(tmp_path):
+    pytest.importorskip("matplotlib")
+    from qsim.reports import plots
+    from qsim.reports.html import write_report
+    from qsim.studies.compare import as_result_data
+
+    r = qsim.simulate("camry_2018_at8", "udds")
+    ts = r.timeseries_arrays()
+    cf = r.flows.converter
+    np.testing.assert_array_equal(ts["converter_locked"], cf.locked)
+    assert 0.0 <= ts["shift_demand"].min() and ts["shift_demand"].max() <= 1.0
+    data = as_result_data(r)
+    assert {"engine_map", "shift_map"} <= set(plots.available_kinds(data))
+    fig = plots.figure(r, "shift_map")
+    ax = fig.axes[0]
+    # 7 gear pairs × (up, down) lines, and the points: filled (locked) and hollow (open) per gear
+    assert len([ln for ln in ax.get_lines() if len(ln.get_xdata()) == 4]) == 14
+    n_points = sum(len(c.get_offsets()) for c in ax.collections)
+    assert n_points == int(np.sum(ts["speed_mps"] > 0))
+    eng = plots.figure(r, "engine_map").axes[0]
+    assert any("converter open" in t.get_text() for t in eng.get_legend().get_texts())
+    page = (tmp_path / "r.html")
+    write_report(r, page)
+    html = page.read_text(encoding="utf-8")
+    assert "Shift map: upshift (solid) and downshift (dashed)" in html and "converter" in html

@@ -29,7 +29,8 @@ VEHICLES = bundled_names("vehicles")
 def expected_kinds(vehicle: str) -> list[str]:
     """The kinds a vehicle's result should offer: soc with a battery, the maps with their machine."""
     veh = qsim.load_vehicle(vehicle)
-    has = {"soc": veh.battery is not None, "engine_map": veh.engine is not None, "motor_map": veh.motor is not None,
+    has = {"soc": veh.battery is not None, "engine_map": veh.engine is not None, "shift_map": veh.shift_map is not None,
+           "motor_map": veh.motor is not None,
            "generator_map": getattr(veh, "generator", None) is not None}
     return [k for k in plots.KINDS if has.get(k, True)]
 
