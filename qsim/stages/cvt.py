@@ -2,7 +2,7 @@
 
 The ratio range ``[i_min, i_max]`` is represented by a fine geometric grid of candidate ratios (the
 gear candidates of :mod:`qsim.stages.gearbox`; ``ratio_steps`` of them, a step of
-``(i_max/i_min)^(1/(n−1))``, 4.6 % for the default 41 steps over 0.4–2.5), so the ratio is chosen
+``(i_max/i_min)^(1/(n−1))``, 4.7 % for the default 41 steps over 0.4–2.5), so the ratio is chosen
 per interval by the same machinery as a stepped box's gear:
 
 * ``min_fuel`` — on the engine's optimal line: the feasible ratio of least fuel per interval;
