@@ -95,7 +95,7 @@ def test_more_mass_never_costs_less_energy_on_a_flat_cycle(vehicle, trace, extra
     saving more (≈ 210 J) than the extra kilogram costs (≈ 110 J). That is the optimiser doing its
     job, not physics run backwards; ``test_the_gear_choice_may_spend_a_heavier_cars_extra_braking``
     pins the case. In the same gears the physics must hold, and the heavier car's own choice is
-    never worse than those.
+    never worse than those where it is the lowest-fuel choice (an automatic's shift map is not).
     """
     light = qsim.load_vehicle(vehicle)
     heavy = qsim.load_vehicle(vehicle, overrides={"chassis.cargo_mass_kg": extra_kg})
@@ -108,7 +108,9 @@ def test_more_mass_never_costs_less_energy_on_a_flat_cycle(vehicle, trace, extra
         assert energy_used(qsim.simulate(light, geared)) == pytest.approx(e_light, rel=1e-12)  # same run
         r_same = qsim.simulate(heavy, geared)
         assert energy_used(r_same) >= e_light - 1e-9 * abs(e_light)  # round-off only
-        if r_same.summary()["trace_miss_s"] == 0.0:  # those gears are all feasible for the heavier car
+        # those gears are all feasible for the heavier car, and its own are the optimiser's (a shift map is
+        # a rule, not an optimum: its gears for the heavier car may cost more than the lighter car's)
+        if r_same.summary()["trace_miss_s"] == 0.0 and light.shift == "min_fuel":
             assert energy_used(r_heavy) <= energy_used(r_same) * (1.0 + 1e-12)
     else:
         assert energy_used(r_heavy) >= e_light - 1e-9 * abs(e_light)  # round-off only
@@ -156,6 +158,14 @@ def test_zero_speed_uses_only_accessory_and_idle_energy(bundled, vehicle, dt):
     duration = t[-1]
     losses = r.losses()
     allowed = set(GROUPS["accessories"]) | set(GROUPS["battery"]) | {"engine"}
+    a_t = veh.automatic  # an automatic in drive at a stop: the converter at stall and the oil pump load the engine
+    if a_t is not None and not (a_t.neutral_at_stop or veh.engine.stop_at_standstill):
+        w_i = veh.engine.idle_speed_radps
+        t_stall = float(a_t.curves.capacity[0]) / float(a_t.k_scale) ** 2 * w_i**2  # (ω_idle/K(0))²
+        pump_w = a_t.pump_c0_w + a_t.pump_c1_wspradps * w_i + a_t.pump_c2_ws2prad2 * w_i**2
+        assert losses["torque_converter"] == pytest.approx(t_stall * w_i * duration, rel=1e-12)
+        assert losses["transmission_pump"] == pytest.approx(pump_w * duration, rel=1e-12)
+        allowed |= {"torque_converter", "transmission_pump"}
     for k, e in losses.items():
         if k not in allowed:
             assert e == 0.0, f"{k} uses {e} J at standstill"
@@ -182,6 +192,8 @@ def test_zero_speed_uses_only_accessory_and_idle_energy(bundled, vehicle, dt):
                                                 rel=1e-12)
             return
         t_acc = (a.mechanical_power_w + a.electrical_power_w / a.alternator_efficiency) / e.idle_speed_radps
+        if a_t is not None and not a_t.neutral_at_stop:  # the converter's stall load and the pump
+            t_acc += t_stall + pump_w / e.idle_speed_radps
         s_t = e.torque_scale
         rate = e.idle_fuel_rate_gps if e.idle_fuel_rate_gps is not None else max(
             s_t * float(e.fuel_map(np.array([e.idle_speed_radps]), np.array([t_acc / s_t]))[0]), 0.0)

@@ -151,7 +151,7 @@ def pump_point(t_t: FloatOrArray, w_t: FloatOrArray, nu: FloatOrArray, tr: Float
     speed ratio exact, so the loss ``T_t·ω_t·(1/(TR·ν) − 1)`` is ≥ 0; the capacity relation
     ``T_p = C·ω_p²`` holds to the inverted table's resolution."""
     t_p = t_t / tr
-    turning = w_t > 0.0
+    turning = (w_t > 0.0) & (nu > 0.0)  # (a subnormal turbine speed can give ν = 0: stall)
     return t_p, select(turning, w_t / select(turning, nu, 1.0), np.sqrt(t_p / cap))
 
 
