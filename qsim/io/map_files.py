@@ -97,6 +97,35 @@ def loss_torque_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np
                                    ("speed_radps", "torque_nm", "loss_torque_nm"), path))
 
 
+@lru_cache(maxsize=32)
+def converter_curves(path: str, mtime: float, k_scale: float = 1.0):  # -> qsim.stages.converter.ConverterCurves
+    """A torque converter's characteristic (speed_ratio, torque_ratio, k_factor_radps_per_sqrtnm)."""
+    from qsim.stages.converter import CurveError, curves
+
+    cols = read_table(Path(path), ("speed_ratio", "torque_ratio", "k_factor_radps_per_sqrtnm"))
+    try:
+        return curves(cols["speed_ratio"], cols["torque_ratio"], cols["k_factor_radps_per_sqrtnm"], k_scale,
+                      source=Path(path).stem)
+    except CurveError as exc:
+        raise MapError(f"torque_converter.curve: {exc}", file=path,
+                       fix="correct the converter characteristic") from None
+
+
+@lru_cache(maxsize=32)
+def cvt_efficiency(path: str, mtime: float) -> Map2D:
+    """A CVT's efficiency over ratio × input torque (ratio, torque_nm, efficiency), in (0, 1]."""
+    cols = read_table(Path(path), ("ratio", "torque_nm", "efficiency"))
+    r, t, eta = grid_from_long(cols["ratio"], cols["torque_nm"], cols["efficiency"], ("ratio", "torque_nm", "efficiency"),
+                               path)
+    bad = ~((eta > 0.0) & (eta <= 1.0))
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise MapError(f"gearbox.efficiency_map: efficiency {eta[i, j]:g} at ratio={r[i]:g}, torque_nm={t[j]:g} "
+                       f"is outside (0, 1]", file=path, fix="efficiencies must be in (0, 1]")
+    frozen(r, t, eta)
+    return Map2D(r, t, eta, x_name="ratio", y_name="torque_nm", z_name="efficiency", source=path)
+
+
 BATTERY_COLUMNS = ("temperature_c", "soc", "ocv_v", "r_discharge_ohm", "r_charge_ohm", "capacity_ah",
                    "coulombic_efficiency")
 

@@ -6,13 +6,13 @@ names its model explicitly. ``qsim schema`` prints the JSON Schema generated fro
 
 from __future__ import annotations
 
-from itertools import pairwise
 from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
 from qsim.io.schema_aux import Auxiliaries
 from qsim.io.schema_fastsim import EnginePowerFraction, MotorPowerFraction
+from qsim.io.schema_gearbox import Gearbox, TorqueConverter
 from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
 from qsim.powertrains import registry
 from qsim.strategies.names import NAMES, THERMOSTAT
@@ -68,32 +68,6 @@ class FinalDrive(Strict):
 
     @model_validator(mode="after")
     def _map(self):
-        if self.model == "map" and not self.loss_map:
-            raise ValueError("model = 'map' needs loss_map")
-        return self
-
-
-class Gearbox(Strict):
-    model: Literal["constant", "map"] = "constant"
-    ratios: list[Pos] = Field(min_length=1)
-    efficiency: Eff | list[Eff] = 1.0
-    loss_map: str | None = None
-    spin_loss_w: NonNeg = 0.0
-    inertia_kgm2: NonNeg = Field(0.0, description="at the gearbox input, kg m^2")
-    shift: Literal["min_fuel", "schedule", "cycle"] = "min_fuel"
-    upshift_speeds_mps: list[Pos] | None = Field(None, description="schedule: vehicle speeds of the upshifts 1→2, 2→3, …")
-
-    @model_validator(mode="after")
-    def _check(self):
-        n = len(self.ratios)
-        if isinstance(self.efficiency, list) and len(self.efficiency) != n:
-            raise ValueError(f"efficiency has {len(self.efficiency)} values for {n} gears")
-        if self.shift == "schedule":
-            if self.upshift_speeds_mps is None or len(self.upshift_speeds_mps) != n - 1:
-                raise ValueError(f"shift = 'schedule' needs upshift_speeds_mps with {n - 1} increasing speeds")
-            s = self.upshift_speeds_mps
-            if any(b <= a for a, b in pairwise(s)):
-                raise ValueError("upshift_speeds_mps must increase")
         if self.model == "map" and not self.loss_map:
             raise ValueError("model = 'map' needs loss_map")
         return self
@@ -422,6 +396,7 @@ class VehicleSpec(Strict):
     wheel: Wheel
     final_drive: FinalDrive
     gearbox: Gearbox | None = None
+    torque_converter: TorqueConverter | None = Field(None, description="conventional: an automatic gearbox's converter")
     motor: Motor | None = None
     engine: Annotated[Engine | EnginePowerFraction, Field(discriminator="model")] | None = None
     battery: Battery | None = None
@@ -441,6 +416,12 @@ class VehicleSpec(Strict):
             rl = self.road_load
             if not (rl.model == "coastdown" and rl.test_mass_kg is not None):
                 raise ValueError("chassis.mass_kg is required (or road_load.test_mass_kg with model = 'coastdown')")
+        gb, tc = self.gearbox, self.torque_converter
+        if tc is not None and gb is not None and gb.model != "cvt" and tc.lockup_min_gear > gb.gear_count:
+            raise ValueError(f"torque_converter.lockup_min_gear = {tc.lockup_min_gear} names a gear the gearbox "
+                             f"lacks (it has {gb.gear_count})")
+        if gb is not None and tc is None and (gb.pump_loss_w or gb.pump_loss_w_per_radps or gb.pump_loss_w_per_radps2):
+            raise ValueError("gearbox.pump_loss_w… need a [torque_converter] (an automatic gearbox)")
         if "control" in registry.get(self.powertrain).allows and self.battery is not None:
             _check_control_window(self.control or Control(), self.battery)
         return self
