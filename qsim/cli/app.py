@@ -12,7 +12,7 @@ import sys
 import click
 
 from qsim._version import __version__
-from qsim.cli.common import error_lines, format_option, to_json
+from qsim.cli.common import error_lines, format_option, handle_sigterm, to_json
 from qsim.kernels import allocator
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
 
@@ -272,6 +272,7 @@ def show(vehicle, fmt):
 
 def main() -> None:  # console-script entry point
     allocator.tune()  # a process-wide setting: the program applies it, not `import qsim`
+    handle_sigterm()  # SIGTERM: one `Error: interrupted` line and exit 143, like Ctrl-C's 130
     # What the imports built lives until the process ends: take it out of the cyclic garbage
     # collector's sight, so that neither a collection during the command nor the interpreter's
     # shutdown walks those objects again (README, Speed). Objects the command creates are

@@ -6,8 +6,13 @@ become the Python numbers or lists they hold. Everything else is written as :fun
 writes it, indented by 2.
 
 **Errors.** A library error (:class:`~qsim.core.errors.QsimError`) is one ``Error: …`` line on
-stderr and exit code :data:`EXIT_ERROR`, never a traceback; Ctrl-C is ``Error: interrupted`` and
-:data:`EXIT_INTERRUPTED`.
+stderr and exit code :data:`EXIT_ERROR`, never a traceback; Ctrl-C (SIGINT) is ``Error: interrupted``
+and :data:`EXIT_INTERRUPTED` (130), SIGTERM the same line and :data:`EXIT_TERMINATED` (143), once
+:func:`handle_sigterm` is installed (the ``qsim`` program does). The line is one line: control
+characters in a message (a name read from a file) are written escaped. numpy's RuntimeWarnings
+(overflow, invalid value) never reach stderr: a number they concern is checked where it is
+reported. Anything else that escapes a command (a bug, not an input the user can fix) is still one
+``Error: internal error: …`` line with exit code 1, never a traceback (``QSIM_DEBUG=1`` re-raises it).
 
 This module is imported for every command, ``qsim run`` included: it loads nothing heavy.
 """
@@ -18,7 +23,10 @@ import contextlib
 import functools
 import json
 import math
+import os
+import signal
 import sys
+import warnings
 from typing import Any, NoReturn
 
 import click
@@ -27,6 +35,28 @@ from qsim.core.errors import QsimError
 
 EXIT_ERROR = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports a Ctrl-C
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread by :func:`handle_sigterm`'s handler (a BaseException, like
+    KeyboardInterrupt, so that no ``except Exception`` on the way swallows it)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
+def handle_sigterm() -> None:
+    """SIGTERM raises :class:`Terminated` in the main thread (the program's setting, not the library's)."""
+    signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def one_line(text: str) -> str:
+    """``text`` with newlines and other control characters escaped, so that it stays one line."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 format_option = click.option("--format", "fmt", type=click.Choice(["table", "json"]), default="table",
                              show_default=True, help="Output format.")
@@ -54,19 +84,35 @@ def to_json(obj: Any) -> str:
 
 def error_exit(message: str, code: int = EXIT_ERROR) -> NoReturn:
     """Print ``Error: message`` on stderr and exit with ``code``."""
-    click.echo(f"Error: {message}", err=True)
+    click.echo(f"Error: {one_line(message)}", err=True)
     sys.exit(code)
 
 
 @contextlib.contextmanager
 def error_lines(interrupted: str = "interrupted"):
-    """Library errors and Ctrl-C inside the block become one ``Error:`` line and the exit code."""
-    try:
-        yield
-    except QsimError as exc:
-        error_exit(exc.message)
-    except KeyboardInterrupt:
-        error_exit(interrupted, EXIT_INTERRUPTED)
+    """Library errors, Ctrl-C and SIGTERM inside the block become one ``Error:`` line and the exit
+    code; numpy's RuntimeWarnings are silenced; an unexpected exception is ``Error: internal error``."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            yield
+        except QsimError as exc:
+            error_exit(exc.message)
+        except KeyboardInterrupt:
+            error_exit(interrupted, EXIT_INTERRUPTED)
+        except Terminated:
+            error_exit(interrupted, EXIT_TERMINATED)
+        except (click.ClickException, click.exceptions.Exit, click.Abort):
+            raise
+        except RecursionError:
+            error_exit("input nested too deeply (simplify the input)")
+        except MemoryError:
+            error_exit("out of memory (give a smaller input)")
+        except Exception as exc:
+            if os.environ.get("QSIM_DEBUG"):
+                raise
+            error_exit(f"internal error: {type(exc).__name__}: {exc} (a bug in qsim, not in your input: "
+                       "please report it with the command; QSIM_DEBUG=1 shows the traceback)")
 
 
 def reports_errors(interrupted: str = "interrupted"):

@@ -117,7 +117,14 @@ def follow(vehicle: Vehicle, cycle: Cycle, flows: Flows,
 
 def _feasible(vehicle: Vehicle, iv: Intervals, i: int, v0: float, v_end: F64,
               soc_start: F64 | None) -> NDArray[np.bool_]:
-    """Whether interval ``i`` driven from ``v0`` to each candidate end speed is within all limits."""
+    """Whether interval ``i`` driven from ``v0`` to each candidate end speed is within all limits.
+
+    The candidates go on a leading axis where the powertrain stacks variants; otherwise (a series
+    hybrid whose strategy evaluates one trace at a time) each is evaluated on its own."""
+    from qsim.powertrains import registry
+
+    if not registry.of(vehicle).stacks(vehicle):
+        return np.array([_feasible_one(vehicle, iv, i, v0, float(v), soc_start) for v in v_end])
     col = v_end[:, None]
     dt = iv.dt_s[i]
     one = Intervals(time_s=np.full_like(col, iv.time_s[i]), dt_s=np.full_like(col, dt),
@@ -127,6 +134,16 @@ def _feasible(vehicle: Vehicle, iv: Intervals, i: int, v0: float, v_end: F64,
     soc = None if soc_start is None else np.full(v_end.shape, soc_start[i])
     fl = evaluate(vehicle, one, soc)
     return ~np.asarray(fl.limits.missed)[:, 0]
+
+
+def _feasible_one(vehicle: Vehicle, iv: Intervals, i: int, v0: float, v_end: float, soc_start: F64 | None) -> bool:
+    """:func:`_feasible` for one candidate, as a one-interval trace (no leading axis)."""
+    dt = iv.dt_s[i:i + 1]
+    one = Intervals(time_s=iv.time_s[i:i + 1], dt_s=dt, speed_mps=np.array([0.5 * (v0 + v_end)]),
+                    accel_mps2=(v_end - v0) / dt, grade_rad=iv.grade_rad[i:i + 1], wind_mps=iv.wind_mps[i:i + 1],
+                    gear=None if iv.gear is None else iv.gear[i:i + 1])
+    fl = evaluate(vehicle, one, None if soc_start is None else float(soc_start[i]))
+    return not bool(np.asarray(fl.limits.missed)[0])
 
 
 __all__ = ["follow", "replace"]

@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 from pydantic import Field, model_validator
 
 from qsim.io.schema_aux import Auxiliaries
-from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
+from qsim.io.schema_types import Eff, Frac, Mass, NonNeg, Pos, PosMass, Ratio, Signed, Strict, TemperatureC
 from qsim.powertrains import registry
 from qsim.strategies.names import NAMES, THERMOSTAT
 
@@ -22,10 +22,10 @@ SCHEMA_VERSION = 1
 class Chassis(Strict):
     """Masses. The test mass is ``mass_kg + cargo_mass_kg + driver_mass_kg`` (+ the pack, see battery)."""
 
-    mass_kg: Pos | None = Field(None, description="curb mass, kg (excludes the pack if battery.cell_mass_kg is given)")
-    cargo_mass_kg: NonNeg = Field(0.0, description="payload added to the test mass, kg")
-    driver_mass_kg: NonNeg = Field(0.0, description="driver (and passengers) added to the test mass, kg")
-    rotating_mass_kg: NonNeg | None = Field(None, description="equivalent mass of rotating parts, kg; "
+    mass_kg: PosMass | None = Field(None, description="curb mass, kg (excludes the pack if battery.cell_mass_kg is given)")
+    cargo_mass_kg: Mass = Field(0.0, description="payload added to the test mass, kg")
+    driver_mass_kg: Mass = Field(0.0, description="driver (and passengers) added to the test mass, kg")
+    rotating_mass_kg: Mass | None = Field(None, description="equivalent mass of rotating parts, kg; "
                                             "default: from the wheel, driveline and machine inertias")
     driven_axle_mass_share: Annotated[float, Field(gt=0, le=1)] = Field(
         0.6, description="share of the test mass on the driven axle(s), for the adhesion limit")
@@ -43,9 +43,9 @@ class RoadLoadPhysical(Strict):
 class RoadLoadCoastdown(Strict):
     model: Literal["coastdown"]
     a_n: NonNeg = Field(description="coast-down A, N")
-    b_nspm: float = Field(description="coast-down B, N/(m/s)")
+    b_nspm: Signed = Field(description="coast-down B, N/(m/s)")
     c_ns2pm2: Pos = Field(description="coast-down C, N/(m/s)^2")
-    test_mass_kg: Pos | None = Field(None, description="equivalent test weight, kg; the mass unless chassis.mass_kg is given")
+    test_mass_kg: PosMass | None = Field(None, description="equivalent test weight, kg; the mass unless chassis.mass_kg is given")
 
 
 class Wheel(Strict):
@@ -56,7 +56,7 @@ class Wheel(Strict):
 
 class FinalDrive(Strict):
     model: Literal["constant", "map"] = "constant"
-    ratio: Pos
+    ratio: Ratio
     efficiency: Eff = 1.0
     loss_map: str | None = Field(None, description="torque-loss map (model = 'map'): speed_radps,torque_nm,loss_torque_nm")
     spin_loss_w: NonNeg = 0.0
@@ -71,7 +71,7 @@ class FinalDrive(Strict):
 
 class Gearbox(Strict):
     model: Literal["constant", "map"] = "constant"
-    ratios: list[Pos] = Field(min_length=1)
+    ratios: list[Ratio] = Field(min_length=1, max_length=32)
     efficiency: Eff | list[Eff] = 1.0
     loss_map: str | None = None
     spin_loss_w: NonNeg = 0.0
@@ -181,7 +181,7 @@ class Battery(Strict):
     cells_parallel: Annotated[int, Field(ge=1)] = 1
     capacity_ah: Pos | None = Field(None, description="per cell; default from the table")
     coulombic_efficiency: Eff | None = None
-    temperature_c: float = 25.0
+    temperature_c: TemperatureC = 25.0
     soc_init: Frac = 0.9
     soc_min: Frac = 0.0
     soc_max: Frac = 1.0
@@ -190,7 +190,7 @@ class Battery(Strict):
     max_current_a: Pos | None = None
     min_cell_voltage_v: NonNeg | None = None
     max_cell_voltage_v: Pos | None = None
-    cell_mass_kg: Pos | None = Field(None, description="if given, the pack mass is added to chassis.mass_kg")
+    cell_mass_kg: PosMass | None = Field(None, description="if given, the pack mass is added to chassis.mass_kg")
 
     @model_validator(mode="after")
     def _window(self):

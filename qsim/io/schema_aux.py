@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
+from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Signed, Strict, TemperatureC
 
 
 class AuxHvac(Strict):
@@ -14,8 +14,8 @@ class AuxHvac(Strict):
 
     heating: Literal["resistive", "heat_pump", "waste_heat", "none"] = "resistive"
     cooling: bool = True
-    set_point_c: float = Field(21.0, description="cabin set-point, °C")
-    ambient_temp_c: float = Field(20.0, description="ambient, °C, where the cycle has no ambient_temp_c column")
+    set_point_c: TemperatureC = Field(21.0, description="cabin set-point, °C")
+    ambient_temp_c: TemperatureC = Field(20.0, description="ambient, °C, where the cycle has no ambient_temp_c column")
     ua_w_per_k: NonNeg = Field(100.0, description="cabin conductance to ambient, W/K")
     ventilation_kgps: NonNeg = Field(0.03, description="fresh-air mass flow, kg/s")
     solar_gain_w: NonNeg = 0.0
@@ -23,8 +23,8 @@ class AuxHvac(Strict):
     deadband_k: NonNeg = 0.0
     heater_efficiency: Eff = 0.95
     heat_pump_cop_at_0c: Pos = 2.5
-    heat_pump_cop_per_k: float = Field(0.05, description="COP change per K of ambient")
-    heat_pump_min_ambient_c: float = Field(-10.0, description="below this the resistive heater runs")
+    heat_pump_cop_per_k: Signed = Field(0.05, description="COP change per K of ambient")
+    heat_pump_min_ambient_c: TemperatureC = Field(-10.0, description="below this the resistive heater runs")
     cooling_cop: Pos = 2.5
     blower_w: NonNeg = 150.0
     max_heating_w: Pos | None = Field(None, description="heater thermal capacity, W (default: unlimited)")

@@ -72,6 +72,40 @@ def _first_model(annotation, name):
     return None
 
 
+def _range_of(loc: tuple) -> str:
+    """The range the key at ``loc`` accepts, e.g. ``0 … 100000`` or ``> 0 … 1e+09``, or ''."""
+    names = [x for x in loc if isinstance(x, str) and not x.startswith(("function-", "constrained-"))]
+    model = _model_for(loc)
+    field = getattr(model, "model_fields", {}).get(names[-1]) if names else None
+    if field is None:
+        return ""
+    lo = hi = ""
+    for arg in (field.annotation, *field.metadata):
+        for m in _constraints(arg):
+            if getattr(m, "gt", None) is not None:
+                lo = f"> {m.gt:g} …"
+            if getattr(m, "ge", None) is not None:
+                lo = f"{m.ge:g} …"
+            if getattr(m, "lt", None) is not None:
+                hi = f" < {m.lt:g}"
+            if getattr(m, "le", None) is not None:
+                hi = f" {m.le:g}"
+    return f"{lo}{hi}".strip() if lo or hi else ""
+
+
+def _constraints(annotation) -> list:
+    """The annotated-types bounds (Gt, Ge, Lt, Le) inside an annotation (Optional, list, Annotated)."""
+    import typing
+
+    found = [m for m in getattr(annotation, "__metadata__", ()) if hasattr(m, "__dict__") or hasattr(m, "__slots__")]
+    for arg in typing.get_args(annotation):
+        if arg is not type(None):
+            found += _constraints(arg)
+    if hasattr(annotation, "gt") or hasattr(annotation, "ge") or hasattr(annotation, "lt") or hasattr(annotation, "le"):
+        found.append(annotation)
+    return found
+
+
 def pydantic_error(exc, label: str) -> VehicleError:
     # an unknown key first: a misspelt required key is also reported missing, and the
     # "did you mean" of the unknown one is the useful message; then the most specific (deepest)
@@ -94,7 +128,13 @@ def pydantic_error(exc, label: str) -> VehicleError:
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
         bound = next(iter(ctx.values()))
-        return VehicleError(f"{path} must be {op} {bound} (got {got!r})", file=label, fix="correct the value")
+        span = _range_of(loc)
+        return VehicleError(f"{path} must be {op} {bound} (got {got!r})", file=label,
+                            fix=f"give a value in {span}" if span else "correct the value")
+    if kind == "finite_number":
+        span = _range_of(loc)
+        return VehicleError(f"{path} must be a finite number (got {got!r})", file=label,
+                            fix=f"give a value in {span}" if span else "give a finite number")
     if kind == "literal_error":
         return VehicleError(f"{path}: {got!r} is not one of {ctx.get('expected')}", file=label,
                             fix="use one of the listed values")

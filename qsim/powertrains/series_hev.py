@@ -101,7 +101,7 @@ def problem(veh: Vehicle, iv: Intervals, bus_w: F64, soc_init: float | F64) -> P
 def _soc(x: float | F64) -> float | F64:
     """An SOC as a float, or per design variant as an ``(N,)`` array."""
     a = np.asarray(x, dtype=float)
-    return float(a) if a.size == 1 else a.reshape(-1)
+    return float(a.reshape(-1)[0]) if a.size == 1 else a.reshape(-1)  # (a (1,) array too: trace-miss follow)
 
 
 def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -> Flows:

@@ -48,9 +48,11 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
             rows.append(("vs dynamic-programming optimum", (f"{s['dp_fuel_cs_corrected_l_per_100km']:.3f} "
                           f"L/100 km  (gap {s['dp_gap_pct']:+.2f} %)")))
     miss = s["trace_miss_s"]
+    worst = s.get("trace_miss_worst_shortfall_w")  # (None when the followed trace has no shortfall left)
     rows.append(("trace miss", "none" if miss == 0 else
-                 f"{miss:.0f} s, limited by {s['trace_miss_limit']}, worst shortfall "
-                 f"{s['trace_miss_worst_shortfall_w'] / 1000:.1f} kW at t = {s['trace_miss_worst_time_s']:.0f} s"))
+                 f"{miss:.0f} s, limited by {s.get('trace_miss_limit') or 'the limits'}"
+                 + (f", worst shortfall {worst / 1000:.1f} kW at t = {s['trace_miss_worst_time_s']:.0f} s"
+                    if worst is not None and s.get("trace_miss_worst_time_s") is not None else "")))
     if "distance_lost_m" in s:
         rows.append(("followed trace", f"{s['distance_lost_m']:.1f} m and {s['time_lost_s']:.1f} s lost"))
     return rows
