@@ -113,6 +113,10 @@ def run(vehicle, cycle, fmt, output, soc_init, trace_miss, strict, breakdown, ph
     from qsim.core.simulation import simulate
     from qsim.io.vehicle import load_vehicle
 
+    if output:  # a bad -o fails before any work (a FIFO, a device or a folder there: refused)
+        from qsim.io.output import FORMATS, check_output_path
+
+        check_output_path(output, FORMATS, "output")
     veh = load_vehicle(vehicle)
     cyc = load_cycle(cycle)
     if plot_file:  # fail before simulating

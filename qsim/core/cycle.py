@@ -147,6 +147,25 @@ def _file_hash(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+#: The ranges a cycle's columns must lie in: beyond them a trace is a mistake (a unit, a typo), not a
+#: drive, and its numbers would overflow or mislead (a speed of 3e8 m/s "ran" with an energy balance
+#: off by 5e8 J). 150 m/s = 540 km/h.
+MAX_SPEED_MPS = 150.0
+MAX_WIND_MPS = 100.0
+MAX_GRADE = 1.0  # rise over run: a 100 % (45°) slope
+MAX_ELEVATION_M = 10_000.0
+MAX_TIME_S = 1e9
+MAX_GEAR = 32
+
+
+def _within(table, column: str, x: F64, limit: float, unit: str) -> None:
+    far = np.flatnonzero(np.abs(x) > limit)
+    if far.size:
+        k = int(far[0])
+        raise table.fail(k, column, f"{x[k]:g} is beyond ±{limit:g}{' ' + unit if unit else ''}",
+                         f"give values in -{limit:g} … {limit:g}")
+
+
 def read_cycle_csv(path: str | Path, name: str | None = None) -> Cycle:
     """Read and validate a cycle CSV (see the README for the accepted columns)."""
     path = Path(path)
@@ -178,6 +197,10 @@ def read_cycle_csv(path: str | Path, name: str | None = None) -> Cycle:
         k = int(bad[0]) + 1
         raise table.fail(k, "time_s", f"time {t[k]:g} does not increase (previous {t[k - 1]:g})",
                          "sort the rows and remove duplicate times")
+    far = np.flatnonzero(np.abs(t) > MAX_TIME_S)
+    if far.size:
+        raise table.fail(int(far[0]), "time_s", f"time {t[far[0]]:g} s is beyond ±{MAX_TIME_S:g} s",
+                         "give times in seconds from the cycle's start")
     sc = speed_cols[0]
     v = column(sc) * SPEED_COLUMNS[sc]
     neg = np.flatnonzero(v < 0)
@@ -185,6 +208,12 @@ def read_cycle_csv(path: str | Path, name: str | None = None) -> Cycle:
         k = int(neg[0])
         raise table.fail(k, sc, f"negative speed {v[k] / SPEED_COLUMNS[sc]:g}",
                          "speeds must be >= 0 (qsim models forward driving)")
+    fast = np.flatnonzero(v > MAX_SPEED_MPS)
+    if fast.size:
+        k = int(fast[0])
+        raise table.fail(k, sc, f"speed {v[k] / SPEED_COLUMNS[sc]:g} is above {MAX_SPEED_MPS / SPEED_COLUMNS[sc]:g} "
+                         f"({MAX_SPEED_MPS:g} m/s)", f"give speeds in 0 … {MAX_SPEED_MPS / SPEED_COLUMNS[sc]:g} "
+                         f"{sc.removeprefix('speed_')}")
     grade = elevation = None
     if grade_cols:
         gc = grade_cols[0]
@@ -200,14 +229,18 @@ def read_cycle_csv(path: str | Path, name: str | None = None) -> Cycle:
             grade = np.tan(g)
         else:
             grade = g
+        _within(table, gc, g, MAX_ELEVATION_M if gc == "elevation_m" else 100.0 * MAX_GRADE if gc == "grade_pct"
+                else MAX_GRADE, "m" if gc == "elevation_m" else "%" if gc == "grade_pct" else "")
     wind = column("wind_mps") if "wind_mps" in cols else None
+    if wind is not None:
+        _within(table, "wind_mps", wind, MAX_WIND_MPS, "m/s")
     gear = None
     if "gear" in cols:
         gf = column("gear")
-        if np.any(gf < 0) or np.any(gf != np.round(gf)):
-            k = int(np.flatnonzero((gf < 0) | (gf != np.round(gf)))[0])
+        if np.any(gf < 0) or np.any(gf != np.round(gf)) or np.any(gf > MAX_GEAR):
+            k = int(np.flatnonzero((gf < 0) | (gf != np.round(gf)) | (gf > MAX_GEAR))[0])
             raise table.fail(k, "gear", f"{gf[k]:g} is not a gear number",
-                             "give whole numbers: 0 = neutral, 1 = first gear, …")
+                             f"give whole numbers 0 … {MAX_GEAR}: 0 = neutral, 1 = first gear, …")
         gear = gf.astype(np.int64)
     phase = None
     if "phase" in cols:
@@ -282,7 +315,7 @@ def load_cycle(name_or_path: str | Path | Cycle) -> Cycle:
     if isinstance(name_or_path, Cycle):
         return name_or_path
     text = str(name_or_path)
-    if not Path(text).is_file() and "+" in text:
+    if not _is_file(text) and "+" in text:
         parts = [p for p in text.split("+")]
         if any(not p for p in parts):
             raise CycleError("empty part in a joined cycle name", file=text, fix="write e.g. us06+hwfet")
@@ -292,6 +325,14 @@ def load_cycle(name_or_path: str | Path | Cycle) -> Cycle:
     except QsimError as exc:
         raise CycleError(exc.what, file=exc.file, fix=exc.fix) from None
     return read_cycle_csv(path, name=path.stem)
+
+
+def _is_file(text: str) -> bool:
+    """Whether ``text`` names a file (a name too long for the file system is none)."""
+    try:
+        return Path(text).is_file()
+    except (OSError, ValueError):
+        return False
 
 
 def with_speed(cycle: Cycle, speed_mps: F64) -> Cycle:

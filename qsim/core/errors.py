@@ -56,19 +56,29 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str | None:
     return f"did you mean '{close[0]}'?" if close else None
 
 
+#: the largest input file qsim reads (a 24-hour trace at 10 Hz with ten columns is ~60 MB)
+MAX_INPUT_BYTES = 256 * 1024 * 1024
+#: the longest line of a CSV or TOML input (Python's csv reader stops at 131 072 characters a field)
+MAX_LINE_CHARS = 100_000
+
+
 def read_text_file(path: str | os.PathLike[str], error: type[QsimError], kind: str,
                    example: str) -> tuple[str, bytes]:
     """Read a UTF-8 text input file, or raise ``error`` naming the file and the fix.
 
     ``kind`` names the expected file ("CSV", "TOML"), ``example`` what a good one looks like.
-    Returns the text (a UTF-8 byte-order mark removed) and the raw bytes (for hashing).
+    Returns the text (a UTF-8 byte-order mark removed) and the raw bytes (for hashing). Limits: a
+    regular file (not a FIFO or a device: reading one could block forever) of at most
+    :data:`MAX_INPUT_BYTES`, and for CSV and TOML no line over :data:`MAX_LINE_CHARS` characters.
     """
     label = str(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise error(f"cannot read file: {exc.strerror}", file=label, fix="check the path") from None
+    raw = read_input_bytes(path, error)
+    if kind in ("CSV", "TOML"):
+        longest = max((len(ln) for ln in raw.split(b"\n")), default=0)
+        if longest > MAX_LINE_CHARS:
+            n = next(i for i, ln in enumerate(raw.split(b"\n")) if len(ln) == longest) + 1
+            raise error(f"line {n} is {longest} bytes long, more than {MAX_LINE_CHARS}", file=label,
+                        fix=f"give a {kind} file with one record per line")
     if b"\x00" in raw:
         raise error(f"not a {kind} text file (binary data)", file=label, fix=f"give {example}")
     try:
@@ -76,3 +86,23 @@ def read_text_file(path: str | os.PathLike[str], error: type[QsimError], kind: s
     except UnicodeDecodeError:
         raise error("not a UTF-8 text file", file=label, fix=f"save the {kind} file as UTF-8") from None
     return text, raw
+
+
+def read_input_bytes(path: str | os.PathLike[str], error: type[QsimError]) -> bytes:
+    """The bytes of an input file: a regular file of at most :data:`MAX_INPUT_BYTES`, else ``error``."""
+    import stat
+
+    label = str(path)
+    try:
+        st = os.stat(path)
+        if stat.S_ISDIR(st.st_mode):
+            raise error("is a folder, not a file", file=label, fix="give a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise error("not a regular file (a FIFO, socket or device)", file=label, fix="give a file")
+        if st.st_size > MAX_INPUT_BYTES:
+            raise error(f"file too large ({st.st_size} bytes, at most {MAX_INPUT_BYTES})", file=label,
+                        fix="give a smaller file")
+        with open(path, "rb") as fh:
+            return fh.read(MAX_INPUT_BYTES + 1)
+    except OSError as exc:
+        raise error(f"cannot read file: {exc.strerror}", file=label, fix="check the path") from None

@@ -52,7 +52,8 @@ def fuel_map(path: str, mtime: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
     axes must start above zero (the engine stage continues the fuel rate linearly below the lowest
     torque).
     """
-    header = Path(path).read_text(encoding="utf-8", errors="replace").lstrip().splitlines()[0]
+    lines = Path(path).read_text(encoding="utf-8", errors="replace").lstrip().splitlines()
+    header = lines[0] if lines else ""  # (an empty file: read_table names it)
     if "fuel_rate_gps" not in header and "bsfc_gpkwh" in header:
         cols = read_table(Path(path), ("speed_radps", "torque_nm", "bsfc_gpkwh"))
         w, t, bsfc = grid_from_long(cols["speed_radps"], cols["torque_nm"], cols["bsfc_gpkwh"],

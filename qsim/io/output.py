@@ -1,7 +1,10 @@
 """Writing results: time series to Parquet or CSV, atomically, with provenance metadata.
 
 Every write goes to a temporary file in the target folder and is then renamed over the target, so
-an interrupted write never leaves a partial file. Parquet files carry, in their schema metadata,
+an interrupted write never leaves a partial file. The target must be a regular file or a new path:
+a FIFO, a socket, a device or a folder there is refused with an error (renaming over it would replace
+a device node, or leave a regular file where a reader waits on a pipe). A symlink is written
+through: the file it points to is replaced, the link stays. Parquet files carry, in their schema metadata,
 qsim's version, the vehicle and cycle names and SHA-256 hashes, the run's summary (JSON) and the
 unit of every column.
 """
@@ -34,7 +37,29 @@ def check_output_path(path: str | Path, suffixes: tuple[str, ...], what: str) ->
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise QsimError("output folder does not exist", file=str(path), fix="create the folder first")
+    regular_target(path)
     return path
+
+
+def regular_target(path: str | Path) -> Path:
+    """The file a write to ``path`` replaces: ``path`` itself, or what a symlink there points to;
+    a :class:`QsimError` if something other than a regular file is there (module docstring)."""
+    import stat
+
+    path = Path(path)
+    target = Path(os.path.realpath(path)) if path.is_symlink() else path
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        return target  # a new file
+    except OSError as exc:
+        raise QsimError(f"cannot write here: {exc.strerror}", file=str(path), fix="choose another output path") from None
+    if not stat.S_ISREG(mode):
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a socket"
+                if stat.S_ISSOCK(mode) else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "not a file")
+        raise QsimError(f"the output path is {kind}, not a regular file", file=str(path),
+                        fix="give a new file name or a regular file to replace")
+    return target
 
 
 def _umask() -> int:
@@ -49,14 +74,17 @@ def atomic_write(path: str | Path, write, mode: str = "wb") -> None:
     The file gets the usual mode (0666 less the umask; ``mkstemp`` alone would leave it 0600) and is
     flushed to disk before the rename, so ``path`` is always either the old file or the whole new one.
     """
+    label = str(path)
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise QsimError("output folder does not exist", file=str(path), fix="create the folder first")
+        raise QsimError("output folder does not exist", file=label, fix="create the folder first")
+    path = regular_target(path)  # (refuses a FIFO, socket or device; a symlink's file is replaced)
+    folder = path.parent if str(path.parent) else Path(".")
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:
-        raise QsimError(f"cannot write here: {exc.strerror}", file=str(path),
+        raise QsimError(f"cannot write here: {exc.strerror}", file=label,
                         fix="choose a writable output path") from None
     try:
         os.chmod(tmp, 0o666 & ~_umask())
@@ -67,7 +95,7 @@ def atomic_write(path: str | Path, write, mode: str = "wb") -> None:
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
-        raise QsimError(f"cannot write file: {exc.strerror}", file=str(path),
+        raise QsimError(f"cannot write file: {exc.strerror}", file=label,
                         fix="check the folder's permissions and free space") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -77,21 +77,26 @@ class TripOptions:
     max_curvature_1pm: float = 0.2  # |curvature| is clipped to this (5 m turning radius)
 
     def __post_init__(self) -> None:
+        # (value, lowest, lowest allowed itself, highest): the highest keep the arithmetic finite
+        # (a grade window of 1e308 m overflowed) and are far beyond any sensible setting
         limits = {
-            "smooth_s": (self.smooth_s, 0.0, True),
-            "grade_window_m": (self.grade_window_m, 0.0, True),
-            "max_grade": (self.max_grade, 0.0, False),
-            "max_speed_mps": (self.max_speed_mps, 0.0, False),
-            "gap_s": (self.gap_s, 1.0, True),
-            "min_speed_mps": (self.min_speed_mps, 0.0, True),
-            "max_curvature_1pm": (self.max_curvature_1pm, 0.0, False),
+            "smooth_s": (self.smooth_s, 0.0, True, 3600.0),
+            "grade_window_m": (self.grade_window_m, 0.0, True, 100_000.0),
+            "max_grade": (self.max_grade, 0.0, False, 10.0),
+            "max_speed_mps": (self.max_speed_mps, 0.0, False, 150.0),
+            "gap_s": (self.gap_s, 1.0, True, 86_400.0),
+            "min_speed_mps": (self.min_speed_mps, 0.0, True, 10.0),
+            "max_curvature_1pm": (self.max_curvature_1pm, 0.0, False, 10.0),
         }
-        for name, (value, low, inclusive) in limits.items():
+        for name, (value, low, inclusive, high) in limits.items():
             ok = math.isfinite(value) and (value >= low if inclusive else value > low)
             if not ok:
                 sign = ">=" if inclusive else ">"
                 raise TripError(f"option {name} must be {sign} {low:g} (got {value:g})",
                                 fix=f"give a finite {name} {sign} {low:g}")
+            if value > high:
+                raise TripError(f"option {name} must be <= {high:g} (got {value:g})",
+                                fix=f"give {name} in {low:g} … {high:g}")
 
 
 @dataclass(frozen=True)

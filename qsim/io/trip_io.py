@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qsim.core.errors import did_you_mean
+from qsim.core.errors import did_you_mean, read_input_bytes
 from qsim.io.output import atomic_write
 from qsim.io.trip import Trip, TripError, TripOptions, build_trip
 from qsim.io.trip_signals import F64
@@ -55,10 +55,7 @@ def _read_bytes(path: Path) -> bytes:
     label = str(path)
     if not path.exists():
         raise TripError("no such file", file=label, fix="check the path")
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise TripError(f"cannot read file: {exc.strerror}", file=label, fix="check the path") from None
+    raw = read_input_bytes(path, TripError)  # (a regular file, of a size qsim reads)
     if not raw.strip():
         raise TripError("empty file", file=label, fix="give a GPX track or a CSV with a header row")
     return raw
@@ -123,12 +120,12 @@ def read_gpx(path: str | Path) -> tuple[Arrays, list[str]]:
         if _local(el.tag) == "trkseg":
             n_seg += 1
             continue
-        try:
-            lats.append(float(el.get("lat", "nan")))
-            lons.append(float(el.get("lon", "nan")))
+        try:  # (both or neither: the arrays keep one entry per point)
+            lat, lon = float(el.get("lat", "nan")), float(el.get("lon", "nan"))
         except ValueError:
-            lats.append(math.nan)
-            lons.append(math.nan)
+            lat = lon = math.nan
+        lats.append(lat)
+        lons.append(lon)
         time_text = ele_text = None
         for child in el:
             name = _local(child.tag)

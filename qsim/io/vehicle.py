@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from qsim.battery.rint import RintParams
-from qsim.core.errors import QsimError, VehicleError, read_text_file
+from qsim.core.errors import MapError, QsimError, VehicleError, read_text_file
 from qsim.core.maps import Curve, Map2D
 from qsim.core.vehicle import Vehicle
 from qsim.io import map_files, schema
@@ -67,7 +67,27 @@ def read_vehicle_toml(path: Path) -> tuple[dict[str, Any], bytes]:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VehicleError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
+    except RecursionError:  # (the TOML reader recurses once per level of nested arrays or tables)
+        raise VehicleError(f"values nested more than {MAX_DEPTH} levels deep", file=label,
+                           fix="a vehicle file's values are numbers, strings or flat lists") from None
+    if _depth(raw) > MAX_DEPTH:
+        raise VehicleError(f"values nested more than {MAX_DEPTH} levels deep", file=label,
+                           fix="a vehicle file's values are numbers, strings or flat lists")
     return raw, data
+
+
+#: the deepest nesting of tables and lists a vehicle file may have (the schema's deepest is 4)
+MAX_DEPTH = 16
+
+
+def _depth(node: Any, level: int = 0) -> int:
+    """How deeply tables and lists nest in ``node`` (stops counting past MAX_DEPTH)."""
+    if level > MAX_DEPTH:
+        return level
+    items = node.values() if isinstance(node, dict) else node if isinstance(node, list) else None
+    if items is None:
+        return level
+    return max((_depth(x, level + 1) for x in items), default=level + 1)
 
 
 def load_vehicle(name_or_path: str | Path | Vehicle, overrides: dict[str, Any] | None = None) -> Vehicle:
@@ -346,6 +366,7 @@ def _engine(e: schema.Engine, base: Path) -> EngineParams:
     elif e.peak_power_w is not None:
         scale = e.peak_power_w / (tmax * ew).max()
     lhv, dens, co2 = FUELS.get(e.fuel, (None, None, None))
+    _check_fuel_map(fuel_map, e.lhv_jpkg or lhv, p)
     return EngineParams(
         fuel_map=fuel_map, max_torque=max_torque, closed_throttle_torque=closed_throttle,
         idle_speed_radps=e.idle_speed_radps, max_speed_radps=e.max_speed_radps or float(ew[-1]),
@@ -353,6 +374,23 @@ def _engine(e: schema.Engine, base: Path) -> EngineParams:
         torque_scale=scale, idle_fuel_rate_gps=e.idle_fuel_rate_gps, fuel_cut=e.fuel_cut,
         launch_speed_radps=e.launch_speed_radps,
         stop_at_standstill=e.stop_at_standstill)
+
+
+def _check_fuel_map(fuel_map: Map2D, lhv_jpkg: float | None, path: str) -> None:
+    """A fuel map an engine can run on: some positive torque at a positive speed, and no point where
+    the shaft power exceeds the fuel's (an efficiency above 1 is a negative engine loss)."""
+    w, t, f = fuel_map.x, fuel_map.y, fuel_map.z
+    if not (np.any(t > 0) and np.any(w > 0)):
+        raise MapError("the fuel map has no positive torque at a positive speed", file=path,
+                       fix="give torque_nm (>= 0 where the engine drives) and speed_radps of the fired engine")
+    if lhv_jpkg:
+        shaft = np.maximum(w, 0.0)[:, None] * np.maximum(t, 0.0)[None, :]
+        over = shaft > f * 1e-3 * lhv_jpkg * (1.0 + 1e-9)
+        if over.any():
+            i, j = np.argwhere(over)[0]
+            raise MapError(f"at speed_radps={w[i]:g}, torque_nm={t[j]:g} the shaft power {shaft[i, j]:.4g} W exceeds "
+                           f"the fuel power {f[i, j] * 1e-3 * lhv_jpkg:.4g} W (an efficiency above 1)", file=path,
+                           fix="check the fuel-rate unit (g/s) and the torque and speed columns")
 
 
 def _genset(g: schema.Genset, engine: EngineParams, generator: MotorParams):

@@ -55,15 +55,17 @@ def prescribed(veh: Gearing, iv: Intervals) -> NDArray[np.intp] | None:
     the cycle's gear column (neutral: first gear's ratio, clutch open) or the shift schedule; ``None``
     for ``min_fuel``, whose gear is chosen from the evaluated gears (:func:`choose`)."""
     n = veh.gear_ratios.size
+    if iv.gear is not None and np.any(iv.gear > n):  # (a single ratio too: not a gear column to ignore)
+        g = iv.gear
+        k = int(np.flatnonzero(g > n)[0])
+        has = f"the gearbox has {n} gears" if n > 1 else "the vehicle has a single ratio"
+        raise CycleError(f"gear {int(g[k])} at t = {iv.time_s[k]:g} s, but {has}",
+                         fix=f"use gears 0…{n} in the cycle's gear column" if n > 1 else
+                         "drop the cycle's gear column (or give 0 and 1 only)")
     if n == 1:
         return np.zeros(np.shape(iv.speed_mps), dtype=np.intp)
     if iv.gear is not None:
-        g = iv.gear
-        if np.any(g > n):
-            k = int(np.flatnonzero(g > n)[0])
-            raise CycleError(f"gear {int(g[k])} at t = {iv.time_s[k]:g} s, but the gearbox has {n} gears",
-                             fix=f"use gears 0…{n} in the cycle's gear column")
-        return (np.maximum(g, 1) - 1).astype(np.intp)
+        return (np.maximum(iv.gear, 1) - 1).astype(np.intp)
     if veh.shift == "schedule":
         if veh.upshift_speeds_mps is None:
             raise VehicleError("gearbox.shift = 'schedule' needs upshift speeds",

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from qsim.core.errors import QsimError
+from qsim.core.errors import QsimError, read_input_bytes
 
 FORMAT_VERSION = 1
 KIND = "baseline"
@@ -110,14 +110,20 @@ def write(doc: dict[str, Any], path: str | Path) -> Path:
 def load(path: str | Path) -> dict[str, Any]:
     """Read and validate a baseline file."""
     label = str(path)
+    if not Path(path).exists():
+        raise BaselineError("no such baseline file", file=label, fix="record one with 'qsim baseline'")
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BaselineError("no such baseline file", file=label, fix="record one with 'qsim baseline'") from None
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_input_bytes(path, BaselineError).decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise BaselineError(f"cannot read the baseline ({type(exc).__name__})", file=label) from None
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_constant=_no_constant)
+    except _NonFinite as exc:
+        raise BaselineError(f"a baseline total is {exc} (a total never moves from it)", file=label,
+                            fix="re-record it with 'qsim baseline'") from None
+    except RecursionError:
+        raise BaselineError("not a qsim baseline (nested too deeply)", file=label,
+                            fix="give a file written by 'qsim baseline -o'") from None
     except ValueError:
         raise BaselineError("not a qsim baseline (not JSON)", file=label,
                             fix="give a file written by 'qsim baseline -o'") from None
@@ -129,14 +135,37 @@ def load(path: str | Path) -> dict[str, Any]:
                             fix="re-record it with this qsim's 'qsim baseline'")
     entries = doc.get("entries")
     ok = isinstance(entries, list) and entries and all(
-        isinstance(e, dict) and isinstance(e.get("vehicle"), str) and isinstance(e.get("cycle"), str)
-        and isinstance(e.get("totals"), dict)
-        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in e["totals"].values())
+        isinstance(e, dict) and _name(e.get("vehicle")) and _name(e.get("cycle"))
+        and all(e.get(k) is None or _name(e[k]) for k in ("vehicle_name", "cycle_name"))
+        and isinstance(e.get("totals"), dict) and all(_name(k) for k in e["totals"])
+        and all(_number(v) for v in e["totals"].values())
         for e in entries)
     if not ok:
-        raise BaselineError("malformed baseline (entries need vehicle, cycle and numeric totals)", file=label,
-                            fix="re-record it with 'qsim baseline'")
+        raise BaselineError("malformed baseline (entries need vehicle and cycle names without control characters, "
+                            "and finite numeric totals)", file=label, fix="re-record it with 'qsim baseline'")
     return doc
+
+
+class _NonFinite(ValueError):
+    pass
+
+
+def _no_constant(name: str) -> float:
+    raise _NonFinite(name)  # NaN, Infinity, -Infinity: not JSON (RFC 8259), and no total is one
+
+
+def _name(x: Any) -> bool:
+    """A vehicle, cycle or line name: a non-empty string of printable characters."""
+    return isinstance(x, str) and 0 < len(x) <= 4096 and x.isprintable()
+
+
+def _number(v: Any) -> bool:
+    """A total: a finite float, or an integer a float holds (a 400-digit integer overflows)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return False
+    if isinstance(v, int):
+        return abs(v) < 2 ** 1000
+    return math.isfinite(v)
 
 
 @dataclass
@@ -204,8 +233,8 @@ class CheckReport:
 
 
 def within(current: float, baseline: float, rtol: float, atol: float) -> bool:
-    if math.isnan(current) and math.isnan(baseline):
-        return True
+    if current == baseline or (math.isnan(current) and math.isnan(baseline)):
+        return True  # (an unchanged line passes whatever the tolerances: inf·0 would be NaN)
     return abs(current - baseline) <= atol + rtol * abs(baseline)
 
 
@@ -214,7 +243,8 @@ def check(path: str | Path, rtol: float = 1e-3, atol: float = 1e-6) -> CheckRepo
     from qsim._version import __version__
 
     if not (rtol >= 0 and atol >= 0):
-        raise BaselineError(f"tolerances must be >= 0 (got rtol={rtol:g}, atol={atol:g})")
+        raise BaselineError(f"tolerances must be >= 0 (got rtol={rtol:g}, atol={atol:g})",
+                            fix="give --rtol and --atol as numbers >= 0")
     doc = load(path)
     base_dir = Path(path).parent
     results = []
@@ -284,4 +314,11 @@ def junit_xml(report: CheckReport) -> str:
         if e.notes and e.status == "ok":
             ET.SubElement(case, "system-out").text = "\n".join(e.notes)
     ET.indent(suites)
-    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(suites, encoding="unicode") + "\n"
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + _xml_chars(ET.tostring(suites, encoding="unicode")) + "\n"
+
+
+def _xml_chars(text: str) -> str:
+    """``text`` with the characters XML 1.0 forbids (control characters but tab and newline, e.g. in
+    an error message quoting a file) written as ``\\xNN``, so that the document stays well-formed."""
+    return "".join(c if c in "\t\n\r" or (" " <= c and c not in "\ufffe\uffff" and not "\ud800" <= c <= "\udfff")
+                   else repr(c)[1:-1] for c in text)

@@ -96,11 +96,15 @@ class Dataset:
         return self.path / f"part-{lo:09d}-{hi:09d}.parquet"
 
     def done_blocks(self) -> set[tuple[int, int]]:
+        """The blocks whose part is complete: a readable Parquet file with a row per variant and
+        cycle (a truncated or corrupt part is not done, and a resume writes it again)."""
         out = set()
         for f in self.path.iterdir():
             m = PART_RE.match(f.name)
             if m and f.is_file():
-                out.add((int(m.group(1)), int(m.group(2))))
+                lo, hi = int(m.group(1)), int(m.group(2))
+                if _part_rows(f) == (hi - lo) * len(self.manifest.get("cycles") or ()):
+                    out.add((lo, hi))
         return out
 
     def blocks(self) -> list[tuple[int, int]]:
@@ -110,6 +114,16 @@ class Dataset:
     def missing(self) -> list[tuple[int, int]]:
         done = self.done_blocks()
         return [b for b in self.blocks() if b not in done]
+
+
+def _part_rows(path: Path) -> int | None:
+    """The rows of a part file, or None if it is not a readable Parquet file."""
+    import pyarrow.parquet as pq
+
+    try:
+        return int(pq.read_metadata(path).num_rows)
+    except Exception:  # noqa: BLE001 - pyarrow raises several types for a truncated or foreign file
+        return None
 
 
 def read_manifest(path: Path) -> dict[str, Any]:
@@ -124,6 +138,17 @@ def read_manifest(path: Path) -> dict[str, Any]:
         raise SweepError(f"unreadable sweep manifest ({type(exc).__name__})", file=str(mf)) from None
     if not isinstance(data, dict) or data.get("qsim_kind") != "sweep":
         raise SweepError("not a qsim sweep manifest", file=str(mf), fix="give a folder written by 'qsim sweep -o'")
+    for key in ("n_variants", "part_size"):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 < v < 2 ** 53:
+            raise SweepError(f"corrupt sweep manifest: {key} is {v!r}, not a positive integer", file=str(mf),
+                             fix="run the sweep again into a new folder")
+    if not isinstance(data.get("cycles"), list) or not isinstance(data.get("fingerprint"), str):
+        raise SweepError("corrupt sweep manifest: no cycles or fingerprint", file=str(mf),
+                         fix="run the sweep again into a new folder")
+    if data.get("battery_solver") not in (None, "numpy", "numba"):
+        raise SweepError(f"corrupt sweep manifest: battery_solver is {data['battery_solver']!r}", file=str(mf),
+                         fix="run the sweep again into a new folder")
     return data
 
 
@@ -203,4 +228,12 @@ def read_results(path: str | Path):
     parts = sorted(f for f in p.iterdir() if PART_RE.match(f.name))
     if not parts:
         raise SweepError("the sweep dataset has no results yet", file=str(p), fix="run or --resume the sweep")
-    return pq.read_table(p), manifest
+    for f in parts:
+        if _part_rows(f) is None:
+            raise SweepError("a part file is truncated or not Parquet", file=str(f),
+                             fix="complete the dataset with 'qsim sweep … --resume' (it rewrites that part)")
+    try:
+        return pq.read_table(p), manifest
+    except Exception as exc:  # noqa: BLE001 - pyarrow: parts that do not fit together
+        raise SweepError(f"unreadable sweep dataset ({type(exc).__name__})", file=str(p),
+                         fix="complete it with --resume, or run the sweep again into a new folder") from None

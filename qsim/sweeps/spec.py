@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from qsim.core.errors import QsimError, did_you_mean
+from qsim.core.errors import QsimError, did_you_mean, read_text_file
 
 MODES = ("grid", "zip", "sample")
 MAX_VARIANTS = 10_000_000
@@ -164,7 +164,11 @@ def distinct_values(values: Sequence[Any]) -> tuple[list[Any], list[int]]:
 def _range(key: str, start: float, stop: float, step: float) -> list[Any]:
     if step == 0 or not all(math.isfinite(x) for x in (start, stop, step)):
         raise SweepError(f"--set {key}: range step must be a finite non-zero number (got {step:g})")
-    count = math.floor((stop - start) / step * (1 + 1e-12) + 1e-9) + 1
+    span = (stop - start) / step  # (inf for -1e308:1e308:1: more values than any sweep, not an overflow)
+    if not math.isfinite(span) or span > MAX_VARIANTS:
+        raise SweepError(f"--set {key}: range {start:g}:{stop:g}:{step:g} has more than {MAX_VARIANTS} values",
+                         fix="use a larger step or a narrower range")
+    count = math.floor(span * (1 + 1e-12) + 1e-9) + 1
     if count < 1:
         raise SweepError(f"--set {key}: empty range {start:g}:{stop:g}:{step:g}",
                          fix="stop must lie beyond start in the direction of step")
@@ -205,6 +209,12 @@ class SweepSpec:
             raise SweepError(f"--set {dup} given twice", fix="give each key once")
         if not self.cycles:
             raise SweepError("no cycle given", fix="e.g. qsim sweep compact_bev udds --set …")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2 ** 63:
+            raise SweepError(f"seed must be an integer in 0 … 2^63 - 1 (got {self.seed!r})", fix="e.g. --seed 42")
+        if self.samples is not None and (isinstance(self.samples, bool) or not isinstance(self.samples, int)
+                                         or self.samples > MAX_VARIANTS):
+            raise SweepError(f"the number of samples must be an integer in 1 … {MAX_VARIANTS} (got {self.samples!r})",
+                             fix="e.g. --sample 1000")
         if self.mode == "sample":
             if self.samples is None or self.samples < 1:
                 raise SweepError("--sample needs a number of variants >= 1")
@@ -280,14 +290,23 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
     (``set`` as a list of :class:`Param`)."""
     p = Path(path)
     label = str(p)
+    if not p.exists():
+        raise SweepError("no such sweep file", file=label, fix="check the path")
+    text, _ = read_text_file(p, SweepError, "TOML", "a sweep .toml file (docs/sweeps.md)")
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise SweepError("no such sweep file", file=label, fix="check the path") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"cannot read the sweep file ({exc})", file=label) from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
+    except RecursionError:
+        raise SweepError("values nested too deeply", file=label, fix="see docs/sweeps.md for the format") from None
+    for k, kinds, what in (("vehicle", (str,), "a string"), ("combine", (str,), "a string"),
+                           ("cycles", (str, list), "a list of cycle names"), ("samples", (int,), "an integer"),
+                           ("seed", (int,), "an integer"), ("set", (dict,), "a table")):
+        v = data.get(k)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, kinds)):
+            raise SweepError(f"{k} must be {what} (got {v!r})"[:300], file=label, fix="see docs/sweeps.md")
+    if isinstance(data.get("cycles"), list) and not all(isinstance(c, str) for c in data["cycles"]):
+        raise SweepError("cycles must be a list of cycle names", file=label, fix="e.g. cycles = [\"udds\", \"hwfet\"]")
     known = ("vehicle", "cycles", "combine", "samples", "seed", "set")
     for k in data:
         if k not in known:

@@ -186,6 +186,11 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
         "n_variants": n, "part_size": int(part_size or default_part_size(n, nworkers)),
         "keys": list(spec.keys), "units": units(spec.keys),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        # chosen once for the whole sweep and kept: a resumed sweep whose remaining part is small
+        # uses it too, so its rows are exactly an uninterrupted run's (the two solvers agree only
+        # to their tolerance)
+        "battery_solver": kernels.for_sweep(n * sum(c.time_s.size - 1 for c in cycles),
+                                            registry.of(base).sweep_auto_min_intervals),
     }
     # the executor is set up before the folder is created, so an unreachable scheduler leaves nothing
     own = executor is None
@@ -201,8 +206,7 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
                 "units_json": json.dumps(manifest["units"])}
         total = sum(hi - lo for lo, hi in todo)
         done = failed = 0
-        solver = kernels.for_sweep(total * sum(c.time_s.size - 1 for c in cycles),
-                                   registry.of(base).sweep_auto_min_intervals)
+        solver = ds.manifest.get("battery_solver") or manifest["battery_solver"]  # (a resumed sweep: its own)
         if progress:
             progress(0, total)
         if todo:
