@@ -275,8 +275,8 @@ def show(vehicle, fmt):
 
 
 def main() -> None:  # console-script entry point
+    handle_sigterm()  # first: SIGTERM is one `Error: interrupted` line and exit 143, like Ctrl-C's 130
     allocator.tune()  # a process-wide setting: the program applies it, not `import qsim`
-    handle_sigterm()  # SIGTERM: one `Error: interrupted` line and exit 143, like Ctrl-C's 130
     # What the imports built lives until the process ends: take it out of the cyclic garbage
     # collector's sight, so that neither a collection during the command nor the interpreter's
     # shutdown walks those objects again (README, Speed). Objects the command creates are

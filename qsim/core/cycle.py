@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.core.errors import CycleError, QsimError
-from qsim.io.csv_table import read_csv_table
+from qsim.io.csv_table import CsvTable, read_csv_table
 from qsim.io.resources import resolve
 
 F64 = NDArray[np.float64]
@@ -158,7 +158,7 @@ MAX_TIME_S = 1e9
 MAX_GEAR = 32
 
 
-def _within(table, column: str, x: F64, limit: float, unit: str) -> None:
+def _within(table: CsvTable, column: str, x: F64, limit: float, unit: str) -> None:
     far = np.flatnonzero(np.abs(x) > limit)
     if far.size:
         k = int(far[0])

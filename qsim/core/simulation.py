@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from qsim.core.audit import audit
 from qsim.core.chain import evaluate
 from qsim.core.cycle import Cycle, discretise, load_cycle
@@ -44,6 +46,10 @@ def simulate(vehicle: Vehicle | str | Path, cycle: Cycle | str | Path, *, soc_in
             raise OptionError("--soc-init given for a vehicle without a battery", fix="leave it out")
         if not 0.0 <= soc_init <= 1.0:
             raise OptionError(f"soc_init must be in [0, 1] (got {soc_init})", fix="give SOC as a fraction")
+        lo, hi = np.min(veh.battery.soc_min), np.max(veh.battery.soc_max)
+        if not lo <= soc_init <= hi:  # (a pack outside its window would start beyond a limit it must respect)
+            raise OptionError(f"soc_init {soc_init:g} lies outside the battery's SOC window [{lo:g}, {hi:g}]",
+                              fix="give an SOC between battery.soc_min and battery.soc_max")
     iv = discretise(cyc)
     try:
         flows = evaluate(veh, iv, soc_init)

@@ -49,7 +49,7 @@ class RoadLoadCoastdown(Strict):
 
 
 class Wheel(Strict):
-    radius_m: Pos
+    radius_m: Annotated[float, Field(gt=0, le=3)] = Field(description="rolling radius, m (at most 3 m)")
     inertia_kgm2: NonNeg = Field(0.0, description="all wheels together, kg m^2")
     adhesion_coefficient: Annotated[float, Field(gt=0, le=2)] | None = None
 

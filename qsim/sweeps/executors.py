@@ -96,6 +96,45 @@ def _watch_parent(pid: int, every_s: float = 0.5) -> None:
     os._exit(1)
 
 
+class _signals_blocked:
+    """SIGINT and SIGTERM held back inside the block (POSIX): blocked in this thread, so that a
+    process started inside inherits the mask, and, in the main thread, caught by a handler that
+    only notes them (another thread may receive one: Python would still run its handler here, in
+    the middle of starting a worker). On leaving, the first one noted is handled as it would have
+    been (KeyboardInterrupt, :class:`qsim.cli.common.Terminated`, …)."""
+
+    SIGNALS = ("SIGINT", "SIGTERM")
+
+    def __enter__(self):
+        import signal
+
+        self._old_mask = None
+        self._old: dict[int, Any] = {}
+        self._pending: list[int] = []
+        sigs = [getattr(signal, n) for n in self.SIGNALS if hasattr(signal, n)]
+        if threading.current_thread() is threading.main_thread():
+            for sig in sigs:
+                self._old[sig] = signal.signal(sig, lambda num, frame: self._pending.append(num))
+        if hasattr(signal, "pthread_sigmask"):
+            self._old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, set(sigs))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        if self._old_mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, self._old_mask)  # (a pending one is noted now)
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        if self._pending and exc[0] is None:
+            sig = self._pending[0]
+            handler = self._old.get(sig)
+            if callable(handler):
+                handler(sig, None)
+            elif handler != signal.SIG_IGN:
+                os.kill(os.getpid(), sig)
+
+
 def _pool_task(fn, lo: int, hi: int):
     return fn(_WORKER_CTX, lo, hi)
 
@@ -118,9 +157,18 @@ class Pool(Executor):
             mpc.set_forkserver_preload(["qsim.sweeps.sweep", *compiled])
         else:
             mpc = mp.get_context("spawn")
-        self._pool = cf.ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)) or 1, mp_context=mpc,
-                                            initializer=_init_worker, initargs=(ctx, os.getpid()))
-        futures = {self._pool.submit(_pool_task, fn, lo, hi): (lo, hi) for lo, hi in tasks}
+        # Ctrl-C reaches every process of the terminal's group: the workers (and the forkserver,
+        # while it imports qsim) would each print a KeyboardInterrupt traceback. They are started with
+        # SIGINT and SIGTERM blocked (a mask the forkserver and its children inherit), so only this
+        # process sees them; a signal that arrives meanwhile waits and is delivered after the block.
+        with _signals_blocked():
+            self._pool = cf.ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)) or 1, mp_context=mpc,
+                                                initializer=_init_worker, initargs=(ctx, os.getpid()))
+            if sys.platform.startswith("linux"):
+                from multiprocessing import forkserver
+
+                forkserver.ensure_running()
+            futures = {self._pool.submit(_pool_task, fn, lo, hi): (lo, hi) for lo, hi in tasks}
         try:
             for fut in cf.as_completed(futures):
                 try:
@@ -129,9 +177,25 @@ class Pool(Executor):
                     raise ExecutorError("a worker process died (killed, or out of memory)",
                                         fix="finished parts are kept: complete them with --resume") from None
                 yield futures[fut], result
+        except BaseException:  # Ctrl-C, SIGTERM, an error: stop the workers now, not after their block
+            self._terminate()
+            raise
         finally:
             for fut in futures:
                 fut.cancel()
+
+    def _terminate(self) -> None:
+        pool = self._pool
+        if pool is None:
+            return
+        procs = list((getattr(pool, "_processes", None) or {}).values())
+        for proc in procs:
+            if proc.is_alive():
+                proc.kill()  # (SIGKILL: the workers keep SIGINT and SIGTERM blocked)
+        for proc in procs:
+            proc.join(timeout=5.0)
+        pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = None
 
     def close(self) -> None:
         if self._pool is not None:
