@@ -60,3 +60,11 @@ def rint_lines(ocv_v: FloatOrArray, r_ohm: FloatOrArray, current_a: FloatOrArray
 def rint_unserved(power_w: FloatOrArray, terminal_w: FloatOrArray, infeasible: BoolOrArray) -> FloatOrArray:
     """The demanded terminal power the pack could not deliver (W): the rest where it is infeasible."""
     return select(infeasible, power_w - terminal_w, 0.0)
+
+
+@formula
+def pack_outside(soc: FloatOrArray, soc_min: FloatOrArray, soc_max: FloatOrArray) -> BoolOrArray:
+    """Whether an interval's SOC at the end lies outside ``[soc_min, soc_max]`` beyond round-off
+    (1e-12): :mod:`qsim.battery.limits` then holds the current inside the window; the compiled
+    totals pass hands such variants to the array passes."""
+    return (soc < soc_min - 1e-12) | (soc > soc_max + 1e-12)

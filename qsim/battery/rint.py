@@ -46,6 +46,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from qsim.battery.current import rint_current_a, rint_lines, rint_unserved
+from qsim.battery.limits import within_limits
 from qsim.core.feasibility import exceeds
 from qsim.kernels import choice as kernels
 from qsim.kernels.compile import arrays
@@ -170,6 +171,8 @@ class BatteryFlow:
     over_current: NDArray[np.bool_]
     soc_out_of_window: NDArray[np.bool_]
     voltage_out_of_range: NDArray[np.bool_]
+    #: charge the pack did not accept at a limit (W, >= 0; qsim.battery.limits): the friction brakes'
+    rejected_w: F64 | float = field(default=0.0, kw_only=True)  # (kw_only: the rc and kibam flows add fields)
 
 
 def quadratic_current_a(e_v: F64, r_ohm: F64, power_w: F64) -> tuple[F64, NDArray[np.bool_]]:
@@ -217,20 +220,33 @@ def rint(p: RintParams, power_w: F64, dt_s: F64, soc_init: float | F64,
     eff = np.where(charging, eta_c, 1.0)
     if path is None:
         path = _soc_path(p, power_w, dt_s, soc0, charging, eff, tol, max_iter)
+    ns = p.cells_series
+    # the flags describe the demand (where it asks the pack beyond a limit: a trace miss while
+    # driving), the path below keeps the pack inside its limits (qsim.battery.limits)
+    ocv, r, current, soc_end, infeasible = path
+    v_demand = ocv - r * current
+    over_current = exceeds(current, p.max_current_a, magnitude=True)
+    soc_out = (soc_end < p.soc_min - 1e-12) | (soc_end > p.soc_max + 1e-12)
+    voltage_out = (v_demand < ns * p.min_cell_voltage_v) | exceeds(v_demand, ns * p.max_cell_voltage_v)
+
+    def solve(demand: F64) -> SocPath:
+        ch = demand < 0.0
+        return _soc_path(p, demand, dt_s, soc0, ch, np.where(ch, eta_c, 1.0), tol, max_iter)
+
+    path, unserved, rejected = within_limits(p, power_w, dt_s, soc0, eff, charging, path, solve)
     ocv, r, current, soc_end, infeasible = path
     chem, internal, terminal, coulombic, stored, v_term = (
         arrays(x) for x in rint_lines(ocv, r, current, dt_s, eff, charging, eta_c))
-    ns = p.cells_series
+    if unserved is None:
+        unserved = (arrays(rint_unserved(power_w, terminal, infeasible)) if infeasible.any()
+                    else np.zeros(terminal.shape))
     return BatteryFlow(
         terminal_power_w=terminal, current_a=current, ocv_v=ocv, terminal_voltage_v=v_term,
         resistance_ohm=r, soc=soc_end, soc_start=np.asarray(soc0), chemical_power_w=chem,
         internal_loss_w=internal, coulombic_loss_w=coulombic, stored_power_w=stored,
-        unserved_w=(arrays(rint_unserved(power_w, terminal, infeasible)) if infeasible.any()
-                    else np.zeros(terminal.shape)),
+        unserved_w=unserved, rejected_w=0.0 if rejected is None else rejected,
         over_power=infeasible | (power_w > p.max_discharge_power_w) | (power_w < -p.max_charge_power_w),
-        over_current=exceeds(current, p.max_current_a, magnitude=True),
-        soc_out_of_window=(soc_end < p.soc_min - 1e-12) | (soc_end > p.soc_max + 1e-12),
-        voltage_out_of_range=(v_term < ns * p.min_cell_voltage_v) | exceeds(v_term, ns * p.max_cell_voltage_v),
+        over_current=over_current, soc_out_of_window=soc_out, voltage_out_of_range=voltage_out,
     )
 
 

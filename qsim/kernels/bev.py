@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from qsim.battery.current import rint_lines, rint_unserved
+from qsim.battery.current import pack_outside, rint_lines, rint_unserved
 from qsim.core.feasibility import battery_misses
 from qsim.core.maps import bilinear, curve_at, held, locate_cell
 from qsim.kernels.compile import formula, kernel
@@ -225,6 +225,7 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
                  0, no_par, no_gen, no_on, no_events)
         eta_c = p[ETA_C]
         missed = False
+        outside = False  # the path leaves the SOC window: the array passes hold it inside (qsim.battery.limits)
         for k in range(t_n):
             power = bus[0, k]
             ocv = path[0, 0, k]
@@ -237,6 +238,7 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
             eff = eta_c if charging else 1.0
             chem, internal, terminal, coulombic, stored, v_term = rint_lines(ocv, r, cur, d, eff, charging, eta_c)
             unserved = rint_unserved(power, terminal, bad)
+            outside = outside or pack_outside(soc, p[SOC_MIN], p[SOC_MAX])
             if driving[k] and not missed:
                 # (the pack's flags as qsim.battery.rint.rint sets them)
                 b_power, b_current, b_voltage, b_soc = battery_misses(
@@ -264,7 +266,7 @@ def totals_pass(speed, accel, cos_g, sin_g, wind, dt, flags, par, mx, mx_step, m
         for c in range(len(sums)):
             out[i, c] = sums[c]
         out[i, len(sums)] = path[3, 0, t_n - 1]
-        miss[i] = missed
+        miss[i] = missed or outside  # (re-run by the array passes: qsim.sweeps.groups)
 
 
 def _rows(x, m: int):

@@ -9,7 +9,7 @@ from qsim.core.cycle import Intervals
 from qsim.core.feasibility import limits_bev
 from qsim.core.flows import Flows
 from qsim.core.vehicle import Vehicle
-from qsim.powertrains.common import battery_flow, electric_drive
+from qsim.powertrains.common import battery_flow, electric_drive, friction_brakes_w
 from qsim.powertrains.registry import Powertrain
 from qsim.stages import auxiliaries as aux_stage
 
@@ -26,7 +26,7 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     limits = limits_bev(wh, mf, bat)
     power: dict[str, F64 | float] = {
         "aero": rl.aero_power_w, "rolling": rl.rolling_power_w, "grade": rl.grade_power_w,
-        "kinetic": rl.inertia_power_w, "friction_brakes": br.friction_loss_w, "final_drive": fd.loss_w,
+        "kinetic": rl.inertia_power_w, "friction_brakes": friction_brakes_w(br.friction_loss_w, bat), "final_drive": fd.loss_w,
         "gearbox": gb.loss_w, "motor": mf.loss_w, "accessories": acc.load_w,
         "battery_internal": bat.internal_loss_w, "battery_coulombic": bat.coulombic_loss_w,
         "battery_stored": bat.stored_power_w, "unserved": bat.unserved_w,

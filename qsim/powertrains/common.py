@@ -47,6 +47,13 @@ def battery_flow(veh: Vehicle, power_w: F64, dt_s: F64, soc_init: float | F64,
     raise OptionError(f"unknown battery model {type(model).__name__}")
 
 
+def friction_brakes_w(friction_loss_w: F64, bat: BatteryFlow) -> F64:
+    """The friction brakes' power with the charge the pack did not accept at a limit
+    (``rejected_w``, :mod:`qsim.battery.limits`): braked instead of regenerated."""
+    rejected = getattr(bat, "rejected_w", 0.0)
+    return friction_loss_w + rejected if np.any(rejected) else friction_loss_w
+
+
 def candidates(veh: Vehicle, iv: Intervals, axis: bool = True) -> GearParams:
     """Per-gear parameters on a leading candidate axis: (gear ratios, road params, gearbox params).
 

@@ -42,7 +42,7 @@ from qsim.core.summary import EXTRA, col
 from qsim.core.vehicle import Vehicle, required
 from qsim.kernels import choice as kernels
 from qsim.kernels.choice import AUTO_MIN_INTERVALS_SERIES
-from qsim.powertrains.common import ElectricSide, battery_flow, electric_drive
+from qsim.powertrains.common import ElectricSide, battery_flow, electric_drive, friction_brakes_w
 from qsim.powertrains.registry import Powertrain
 from qsim.stages import auxiliaries as aux_stage
 from qsim.stages.genset import GensetFlow, genset_flow
@@ -123,7 +123,7 @@ def evaluate(veh: Vehicle, iv: Intervals, soc_init: float | F64 | None = None) -
     limits = limits_bev(wh, mf, bat)
     power: dict[str, F64 | float] = {
         "aero": rl.aero_power_w, "rolling": rl.rolling_power_w, "grade": rl.grade_power_w,
-        "kinetic": rl.inertia_power_w, "friction_brakes": side.brakes.friction_loss_w,
+        "kinetic": rl.inertia_power_w, "friction_brakes": friction_brakes_w(side.brakes.friction_loss_w, bat),
         "final_drive": side.final_drive.loss_w, "gearbox": side.gearbox.loss_w, "motor": mf.loss_w,
         "generator": gs.generator_loss_w, "engine": gs.engine_loss_w, "accessories": acc.load_w,
         "battery_internal": bat.internal_loss_w, "battery_coulombic": bat.coulombic_loss_w,

@@ -134,9 +134,14 @@ def recharge(battery: RintParams, charger: ChargerParams, soc_from: float, soc_t
     t_est = battery.stored_energy_j(soc_from, soc_to) / battery.eta_c / p_dc
     dt = max(t_est / _STEPS, 1e-6)
     n = int(1.25 * _STEPS) + 2
+    # (the upper SOC limit opened: the charge is cut at soc_to here, inside the step that crosses
+    # it, which qsim.battery.limits would otherwise stop at soc_max and leave no crossing to cut)
+    from dataclasses import replace
+
+    open_top = replace(battery, soc_max=np.inf)
     for _ in range(60):
         dt_s = np.full(n, dt)
-        b = rint(battery, np.full(n, -p_dc), dt_s, soc_from)
+        b = rint(open_top, np.full(n, -p_dc), dt_s, soc_from)
         reached = np.flatnonzero(b.soc >= soc_to)
         if reached.size:
             break

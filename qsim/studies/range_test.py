@@ -238,8 +238,14 @@ def run_range(vehicle: Vehicle | str, cycle: str | Cycle = "udds", *, stop_on_mi
     laps: list[Lap] = []
     soc = soc_max
     ended_by = None
+    # the laps run with the pack's lower SOC limit opened: the test ends at soc_min itself, inside
+    # the interval that crosses it (qsim.battery.limits would stop the pack there and leave no
+    # crossing to interpolate)
+    from dataclasses import replace
+
+    lap_veh = replace(veh, battery=replace(bat, soc_min=-np.inf))
     for n in range(1, max_laps + 1):
-        res = simulate(veh, cyc, soc_init=soc)
+        res = simulate(lap_veh, cyc, soc_init=soc)
         fl = res.flows
         b, iv = fl.battery, fl.intervals
         soc_end = np.asarray(b.soc, dtype=float)

@@ -11,6 +11,8 @@ explained where they are used.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -227,6 +229,9 @@ def test_both_solvers_follow_the_per_step_definition(trace):
     else:
         power = 30e3 + 12e3 * np.sin(np.arange(n) / 40.0)
         dt = np.ones(n)
+    # (the solvers' path itself: with no lower SOC limit, since the random trace drains the pack
+    # below SOC 0 where qsim.battery.limits would stop it — tests/battery/test_pack_limits.py)
+    p = replace(p, soc_min=-np.inf)
     soc_ref, cur_ref = step_loop(p, power, dt, 0.9)
     b = rint(p, power, dt, 0.9, tol=1e-13)
     assert soc_ref.min() < 0.1  # the steep end of the table is used
@@ -251,8 +256,9 @@ def test_the_compiled_solver_equals_the_array_solver_on_design_variants(monkeypa
     # sweep stacks them), own initial SOC and power scale; SOC runs past the table's ends (clamped)
     rng = np.random.default_rng(8)
     n_var, n = 6, 500
-    base = steep_pack(capacity_ah=2.0)
-    from dataclasses import replace
+    # (the solvers' paths themselves, past the table's ends: no SOC window; the window's own
+    # agreement between the solvers is tests/battery/test_pack_limits.py's)
+    base = steep_pack(capacity_ah=2.0, soc_min=-np.inf, soc_max=np.inf)
     p = replace(base, cells_series=np.array([[80.0], [90.0], [100.0], [110.0], [120.0], [100.0]]),
                 cells_parallel=np.array([[1.0], [1.0], [2.0], [1.0], [1.0], [3.0]]))
     power = rng.uniform(-25e3, 45e3, (n_var, n)) * np.linspace(0.6, 1.4, n_var)[:, None]
@@ -285,7 +291,11 @@ def test_the_array_solver_iterates_to_convergence_on_a_strongly_coupled_pack(mon
     pytest.importorskip("numba")
     from dataclasses import replace
 
-    bat = replace(qsim.load_vehicle("series_hev").battery, cells_parallel=1.0, capacity_ah=0.5)
+    # (the solver's own convergence: without the pack's limits — SOC window, current, voltage —
+    # which qsim.battery.limits would hold this small pack to, tests/battery/test_pack_limits.py)
+    bat = replace(qsim.load_vehicle("series_hev").battery, cells_parallel=1.0, capacity_ah=0.5,
+                  soc_min=-np.inf, soc_max=np.inf, max_current_a=np.inf, min_cell_voltage_v=0.0,
+                  max_cell_voltage_v=np.inf)
     rng = np.random.default_rng(2)
     p = 20e3 * np.sin(np.arange(200) / 9.0) + rng.normal(0.0, 3e3, 200)
     dt = np.ones(200)

@@ -102,13 +102,21 @@ def _check_lines(group, cyc, monkeypatch):
     throughput = np.broadcast_to(au.throughput_j, (m,))
     dt = np.asarray(iv.dt_s, dtype=float).reshape(1, -1)
     chemical = np.broadcast_to(b.chemical_power_w, shape)
-    for k in bev_kernel.LINES:
-        assert_lines_close(lines[k], np.broadcast_to(ref[k], shape), dt, throughput, chemical, k)
-    np.testing.assert_array_equal(missed, np.broadcast_to(flows.limits.missed, shape).any(axis=-1))
-    np.testing.assert_allclose(tot["soc_end"], np.broadcast_to(b.soc, shape)[:, -1], rtol=0, atol=10 * SOC_TOL)
+    # variants whose pack the array chain held at its SOC window (qsim.battery.limits): the pass
+    # does not hold it, and hands them to the array chain (flagged, like a trace miss)
+    soc = np.broadcast_to(b.soc, shape)
+    empty = (np.broadcast_to(b.unserved_w, shape) > 0) & (soc <= veh.battery.soc_min + 1e-12)
+    held = (np.broadcast_to(b.rejected_w, shape) > 0).any(axis=-1) | empty.any(axis=-1)
+    array_missed = np.broadcast_to(flows.limits.missed, shape).any(axis=-1)
+    np.testing.assert_array_equal(missed[~held], array_missed[~held])
+    assert missed[held].all()
+    keep = ~held
+    for k in bev_kernel.LINES if keep.any() else ():
+        assert_lines_close(lines[k][keep], np.broadcast_to(ref[k], shape)[keep], dt, throughput[keep], chemical[keep], k)
+    np.testing.assert_allclose(tot["soc_end"][keep], soc[keep, -1], rtol=0, atol=10 * SOC_TOL)
     for k in AUDIT_LINES:
         tol = REL * throughput + (10 * SOC_TOL * np.abs(tot["chemical_j"]) if k in BATTERY_LINES else 0.0)
-        assert np.all(np.abs(tot[f"{k}_j"] - np.broadcast_to(au.energy_j[k], (m,))) <= tol), k
+        assert np.all((np.abs(tot[f"{k}_j"] - np.broadcast_to(au.energy_j[k], (m,))) <= tol)[keep]), k
     return tot, missed, flows, au
 
 

@@ -210,7 +210,9 @@ def test_soc_pieces_join_into_the_whole_trajectory_through_undeliverable_interva
     from qsim.battery.rint import rint
     from qsim.strategies.problem import soc_tracks
 
-    bat = replace(veh.battery, cells_parallel=1.0, capacity_ah=0.5)
+    # (the tracks' own joining, without the SOC window that qsim.battery.limits would hold this
+    # small pack to: the strategies' look-ahead tracks do not apply it, see that module)
+    bat = replace(veh.battery, cells_parallel=1.0, capacity_ah=0.5, soc_min=-np.inf, soc_max=np.inf)
     rng = np.random.default_rng(3)
     power = np.concatenate((rng.normal(5e3, 3e3, 40), np.full(10, 90e3), rng.normal(-4e3, 2e3, 60)))
     dt = np.ones(power.size)
