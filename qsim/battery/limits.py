@@ -67,16 +67,18 @@ def clamp(p: Any, path: Path, dt_s: F64, soc0: F64, eff: F64) -> tuple[F64, F64,
         soc = np.array(np.broadcast_to(soc, shape))
         s = np.broadcast_to(start, shape[:-1] + (1,))[..., 0] if k0 == 0 else soc[..., k0 - 1]
         s = np.array(np.broadcast_to(s, shape[:-1]), dtype=float)
+        # (the window per variant, time last: a sweep may stack soc_min or soc_max as (N, 1))
+        smin, smax = np.broadcast_to(p.soc_min, shape), np.broadcast_to(p.soc_max, shape)
         for k in range(k0, cur.shape[-1]):
-            ck = c_b[..., k]
+            ck, lo, hi = c_b[..., k], smin[..., k], smax[..., k]
             with np.errstate(divide="ignore", invalid="ignore"):
-                up = np.maximum((s - p.soc_min) / ck, 0.0)
-                down = np.minimum((s - p.soc_max) / ck, 0.0)
+                up = np.maximum((s - lo) / ck, 0.0)
+                down = np.minimum((s - hi) / ck, 0.0)
             ik = np.clip(cur[..., k], down, up)
             cur[..., k] = ik
             s = s - ik * ck
             # (a bound met exactly: the SOC at the limit itself, not a rounding away from it)
-            s = np.where(ik == up, np.maximum(s, p.soc_min), np.where(ik == down, np.minimum(s, p.soc_max), s))
+            s = np.where(ik == up, np.maximum(s, lo), np.where(ik == down, np.minimum(s, hi), s))
             soc[..., k] = s
     return cur, soc, cur != np.broadcast_to(current, cur.shape)
 
@@ -90,8 +92,10 @@ def within_limits(p: Any, power_w: F64, dt_s: F64, soc0: F64, eff: F64, charging
     Each round takes the OCV and resistance of the last solved path, the current the full demand
     asks of them, holds it inside its bounds (:func:`clamp`) and solves the path again for what the
     pack then delivers, until that delivered power stops changing (``tol`` of the largest demand)."""
-    if not outside(p, path).any():
+    out0 = outside(p, path)
+    if not out0.any():
         return path, None, None
+    first = path
     eta_c = p.eta_c
     full: F64 = np.asarray(power_w, dtype=float)
     last: F64 | None = None
@@ -109,8 +113,20 @@ def within_limits(p: Any, power_w: F64, dt_s: F64, soc0: F64, eff: F64, charging
             break
         last = demand
         path = solve(demand)
-    full_b = np.broadcast_to(full, terminal.shape)
-    short = full_b - terminal  # > 0: not delivered; < 0: not accepted
-    unserved = np.where(full_b > 0.0, np.maximum(short, 0.0), 0.0)
-    rejected = np.where(full_b < 0.0, np.maximum(-short, 0.0), 0.0)
-    return (ocv, r, cur, soc, np.broadcast_to(infeasible, cur.shape)), unserved, rejected
+    shape = terminal.shape
+    full_b = np.broadcast_to(full, shape)
+    short = full_b - terminal  # > 0: not delivered; < 0: not accepted (only where held or infeasible:
+    # elsewhere it is round-off, and an unserved 1e-12 W would read as a trace miss)
+    unserved = np.where((held | infeasible) & (full_b > 0.0), np.maximum(short, 0.0), 0.0)
+    rejected = np.where(held & (full_b < 0.0), np.maximum(-short, 0.0), 0.0)
+    final = [np.array(np.broadcast_to(x, shape)) for x in (ocv, r, cur, soc, infeasible)]
+    if len(shape) > 1:  # stacked rows that never left the window keep their own path, bit for bit
+        keep = ~np.broadcast_to(out0, shape).any(axis=-1)
+        if keep.any():
+            for x, x0 in zip(final, first):
+                x[keep] = np.broadcast_to(x0, shape)[keep]
+            t0 = np.broadcast_to(arrays(rint_lines(first[0], first[1], first[2], dt_s, eff, charging, eta_c)[2]), shape)
+            inf0 = np.broadcast_to(first[4], shape)
+            unserved[keep] = np.where(inf0 & (full_b > 0.0), full_b - t0, 0.0)[keep]
+            rejected[keep] = 0.0
+    return (final[0], final[1], final[2], final[3], final[4].astype(bool)), unserved, rejected

@@ -12,10 +12,10 @@ import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import fuzzing
 import numpy as np
 import pytest
 
-import fuzzing
 from builders import write_cycle_csv
 from qsim.io.resources import data_dir
 
@@ -204,12 +204,12 @@ def _baseline(tmp_path: Path, totals=None, **entry) -> Path:
 @pytest.mark.parametrize("text", [
     '{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": "lev_trike", "cycle": "nycc", '
     '"totals": {"battery_j": ' + "9" * 400 + "}}]}",
-    '{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": "lev_trike", "cycle": "nycc", '
-    '"totals": {"battery_j": Infinity}}]}',
+    ('{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": "lev_trike", "cycle": "nycc", '
+    '"totals": {"battery_j": Infinity}}]}'),
     '{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": 5, "cycle": "nycc", "totals": {}}]}',
     '{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": ["a"], "cycle": "nycc", "totals": {}}]}',
-    '{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": "a\\u0001b", "cycle": "nycc", '
-    '"totals": {}}]}',
+    ('{"qsim_kind": "baseline", "format_version": 1, "entries": [{"vehicle": "a\\u0001b", "cycle": "nycc", '
+    '"totals": {}}]}'),
 ])
 def test_corrupt_baselines(tmp_path, text):
     (tmp_path / "b.json").write_text(text)
