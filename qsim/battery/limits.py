@@ -119,7 +119,7 @@ def within_limits(p: Any, power_w: F64, dt_s: F64, soc0: F64, eff: F64, charging
     # elsewhere it is round-off, and an unserved 1e-12 W would read as a trace miss)
     unserved = np.where((held | infeasible) & (full_b > 0.0), np.maximum(short, 0.0), 0.0)
     rejected = np.where(held & (full_b < 0.0), np.maximum(-short, 0.0), 0.0)
-    final = [np.array(np.broadcast_to(x, shape)) for x in (ocv, r, cur, soc, infeasible)]
+    final: list[Any] = [np.array(np.broadcast_to(x, shape)) for x in (ocv, r, cur, soc, infeasible)]
     if len(shape) > 1:  # stacked rows that never left the window keep their own path, bit for bit
         keep = ~np.broadcast_to(out0, shape).any(axis=-1)
         if keep.any():
@@ -129,4 +129,5 @@ def within_limits(p: Any, power_w: F64, dt_s: F64, soc0: F64, eff: F64, charging
             inf0 = np.broadcast_to(first[4], shape)
             unserved[keep] = np.where(inf0 & (full_b > 0.0), full_b - t0, 0.0)[keep]
             rejected[keep] = 0.0
-    return (final[0], final[1], final[2], final[3], final[4].astype(bool)), unserved, rejected
+    held_path: Path = (final[0], final[1], final[2], final[3], final[4].astype(bool))
+    return held_path, arrays(unserved), arrays(rejected)
