@@ -327,6 +327,9 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
         if not signs_ok:
             raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
                                fix=f"check {pe}")
+        if not (peak_torque > 0 and peak_power > 0):  # (a machine that cannot drive: scaling it divides by 0)
+            raise VehicleError(f"{key}.envelope: max_torque_nm is 0 at every speed above 0 (no driving torque)",
+                               fix=f"check {pe}")
         loss_map, max_torque, min_torque = map_files.motor_maps(p, m, pe, me, mo.out_of_range)
         scale = 1.0
         if mo.peak_torque_nm is not None:
@@ -360,6 +363,9 @@ def _engine(e: schema.Engine, base: Path) -> EngineParams:
     pe, me = map_files.file_ref(e.envelope, base, "engine.envelope")
     ew, tmax, _ = map_files.envelope(pe, me, "closed_throttle_torque_nm")
     fuel_map, max_torque, closed_throttle = map_files.engine_maps(p, m, pe, me)
+    if not (tmax.max() > 0 and (tmax * ew).max() > 0):  # (an engine that cannot drive: scaling it divides by 0)
+        raise VehicleError("engine.envelope: max_torque_nm is 0 at every speed above 0 (no driving torque)",
+                           fix=f"check {pe}")
     scale = 1.0
     if e.peak_torque_nm is not None:
         scale = e.peak_torque_nm / tmax.max()

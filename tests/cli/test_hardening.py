@@ -60,8 +60,9 @@ def test_trace_miss_follow_where_the_vehicle_misses(tmp_path, vehicle, cycle, fm
         assert s["trace_miss_mode"] == "follow" and s["distance_lost_m"] >= 0
 
 
-def test_report_of_a_vehicle_that_misses_the_trace(tmp_path):
-    p = qsim_run(tmp_path, "report", "lev_trike", "udds", "-o", "r.html")
+@pytest.mark.parametrize("mode", ["flag", "follow"])
+def test_report_of_a_vehicle_that_misses_the_trace(tmp_path, mode):
+    p = qsim_run(tmp_path, "report", "lev_trike", "udds", "--trace-miss", mode, "-o", "r.html")
     assert p.returncode == 0 and (tmp_path / "r.html").stat().st_size > 1000
 
 
@@ -287,3 +288,11 @@ def test_a_gear_column_on_a_single_ratio_car(tmp_path):
 
 def test_soc_init_outside_the_window(tmp_path):
     assert "window" in error_of(qsim_run(tmp_path, "run", "compact_bev", "udds", "--soc-init", "0.99"))
+
+
+def test_a_motor_envelope_without_driving_torque(tmp_path):
+    """Found by the fuzz test (map family, seed 114446): max_torque_nm 0 at every speed made the map's
+    scaling to peak_power_w divide by 0 and the run exit 0 with NaN totals."""
+    (tmp_path / "env.csv").write_text("speed_radps,max_torque_nm,min_torque_nm\n0,0,-200\n500,0,-200\n1000,0,-100\n")
+    vehicle_with(tmp_path, "compact_bev", {"motor.envelope": '"env.csv"'})
+    assert "no driving torque" in error_of(qsim_run(tmp_path, "run", "v.toml", "udds", "--format", "json"))
