@@ -12,7 +12,7 @@ import sys
 import click
 
 from qsim._version import __version__
-from qsim.cli.common import error_lines, format_option, to_json
+from qsim.cli.common import error_lines, format_option, handle_sigterm, to_json
 from qsim.kernels import allocator
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
 
@@ -113,6 +113,10 @@ def run(vehicle, cycle, fmt, output, soc_init, trace_miss, strict, breakdown, ph
     from qsim.core.simulation import simulate
     from qsim.io.vehicle import load_vehicle
 
+    if output:  # a bad -o fails before any work (a FIFO, a device or a folder there: refused)
+        from qsim.io.output import FORMATS, check_output_path
+
+        check_output_path(output, FORMATS, "output")
     veh = load_vehicle(vehicle)
     cyc = load_cycle(cycle)
     if plot_file:  # fail before simulating
@@ -271,6 +275,7 @@ def show(vehicle, fmt):
 
 
 def main() -> None:  # console-script entry point
+    handle_sigterm()  # first: SIGTERM is one `Error: interrupted` line and exit 143, like Ctrl-C's 130
     allocator.tune()  # a process-wide setting: the program applies it, not `import qsim`
     # What the imports built lives until the process ends: take it out of the cyclic garbage
     # collector's sight, so that neither a collection during the command nor the interpreter's

@@ -8,7 +8,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Strict
+from qsim.io.schema_types import Eff, Frac, NonNeg, Pos, Ratio, Strict
 
 __all__ = ["Gearbox", "ShiftMap", "TorqueConverter"]
 
@@ -50,7 +50,7 @@ class ShiftMap(Strict):
 
 class Gearbox(Strict):
     model: Literal["constant", "map", "cvt"] = "constant"
-    ratios: list[Pos] | None = Field(None, min_length=1, description="the gears' ratios (not for model = 'cvt')")
+    ratios: list[Ratio] | None = Field(None, min_length=1, max_length=32, description="the gears' ratios (not for model = 'cvt')")
     ratio_min: Pos | None = Field(None, description="cvt: the lowest ratio (overdrive)")
     ratio_max: Pos | None = Field(None, description="cvt: the highest ratio (launch)")
     ratio_steps: int = Field(41, ge=2, le=400, description="cvt: candidate ratios on a geometric grid over the range")

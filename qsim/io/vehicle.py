@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from qsim.battery.rint import RintParams
-from qsim.core.errors import QsimError, VehicleError, read_text_file
+from qsim.core.errors import MapError, QsimError, VehicleError, read_text_file
 from qsim.core.maps import Curve, Map2D
 from qsim.core.vehicle import Vehicle
 from qsim.io import map_files, schema
@@ -67,7 +67,27 @@ def read_vehicle_toml(path: Path) -> tuple[dict[str, Any], bytes]:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise VehicleError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
+    except RecursionError:  # (the TOML reader recurses once per level of nested arrays or tables)
+        raise VehicleError(f"values nested more than {MAX_DEPTH} levels deep", file=label,
+                           fix="a vehicle file's values are numbers, strings or flat lists") from None
+    if _depth(raw) > MAX_DEPTH:
+        raise VehicleError(f"values nested more than {MAX_DEPTH} levels deep", file=label,
+                           fix="a vehicle file's values are numbers, strings or flat lists")
     return raw, data
+
+
+#: the deepest nesting of tables and lists a vehicle file may have (the schema's deepest is 4)
+MAX_DEPTH = 16
+
+
+def _depth(node: Any, level: int = 0) -> int:
+    """How deeply tables and lists nest in ``node`` (stops counting past MAX_DEPTH)."""
+    if level > MAX_DEPTH:
+        return level
+    items = node.values() if isinstance(node, dict) else node if isinstance(node, list) else None
+    if items is None:
+        return level
+    return max((_depth(x, level + 1) for x in items), default=level + 1)
 
 
 def load_vehicle(name_or_path: str | Path | Vehicle, overrides: dict[str, Any] | None = None) -> Vehicle:
@@ -390,6 +410,9 @@ def _motor(mo, base: Path, battery: RintParams | None, key: str = "motor") -> Mo
         if not signs_ok:
             raise VehicleError(f"{key}.envelope: max_torque_nm must be >= 0 and min_torque_nm <= 0",
                                fix=f"check {pe}")
+        if not (peak_torque > 0 and peak_power > 0):  # (a machine that cannot drive: scaling it divides by 0)
+            raise VehicleError(f"{key}.envelope: max_torque_nm is 0 at every speed above 0 (no driving torque)",
+                               fix=f"check {pe}")
         loss_map, max_torque, min_torque = map_files.motor_maps(p, m, pe, me, mo.out_of_range)
         scale = 1.0
         if mo.peak_torque_nm is not None:
@@ -439,6 +462,9 @@ def _engine(e: schema.Engine | schema.EnginePowerFraction, base: Path) -> Engine
     pe, me = map_files.file_ref(e.envelope, base, "engine.envelope")
     ew, tmax, _ = map_files.envelope(pe, me, "closed_throttle_torque_nm")
     fuel_map, max_torque, closed_throttle = map_files.engine_maps(p, m, pe, me)
+    if not (tmax.max() > 0 and (tmax * ew).max() > 0):  # (an engine that cannot drive: scaling it divides by 0)
+        raise VehicleError("engine.envelope: max_torque_nm is 0 at every speed above 0 (no driving torque)",
+                           fix=f"check {pe}")
     scale = 1.0
     if e.peak_torque_nm is not None:
         scale = e.peak_torque_nm / tmax.max()
@@ -447,6 +473,7 @@ def _engine(e: schema.Engine | schema.EnginePowerFraction, base: Path) -> Engine
     lhv, dens, co2 = FUELS.get(e.fuel, (None, None, None))
     lhv = e.lhv_jpkg or lhv
     idle_rate = e.idle_fuel_rate_gps if e.idle_fuel_power_w is None else e.idle_fuel_power_w / lhv * 1e3
+    _check_fuel_map(fuel_map, lhv, p)
     return EngineParams(
         fuel_map=fuel_map, max_torque=max_torque, closed_throttle_torque=closed_throttle,
         idle_speed_radps=e.idle_speed_radps, max_speed_radps=e.max_speed_radps or float(ew[-1]),
@@ -455,6 +482,23 @@ def _engine(e: schema.Engine | schema.EnginePowerFraction, base: Path) -> Engine
         launch_speed_radps=e.launch_speed_radps,
         stop_at_standstill=e.stop_at_standstill, cut_torque_nm=e.fuel_cut_torque_nm,
         extra_fuel_power_w=e.accessory_fuel_power_w)
+
+
+def _check_fuel_map(fuel_map: Map2D, lhv_jpkg: float | None, path: str) -> None:
+    """A fuel map an engine can run on: some positive torque at a positive speed, and no point where
+    the shaft power exceeds the fuel's (an efficiency above 1 is a negative engine loss)."""
+    w, t, f = fuel_map.x, fuel_map.y, fuel_map.z
+    if not (np.any(t > 0) and np.any(w > 0)):
+        raise MapError("the fuel map has no positive torque at a positive speed", file=path,
+                       fix="give torque_nm (>= 0 where the engine drives) and speed_radps of the fired engine")
+    if lhv_jpkg:
+        shaft = np.maximum(w, 0.0)[:, None] * np.maximum(t, 0.0)[None, :]
+        over = shaft > f * 1e-3 * lhv_jpkg * (1.0 + 1e-9)
+        if over.any():
+            i, j = np.argwhere(over)[0]
+            raise MapError(f"at speed_radps={w[i]:g}, torque_nm={t[j]:g} the shaft power {shaft[i, j]:.4g} W exceeds "
+                           f"the fuel power {f[i, j] * 1e-3 * lhv_jpkg:.4g} W (an efficiency above 1)", file=path,
+                           fix="check the fuel-rate unit (g/s) and the torque and speed columns")
 
 
 def _genset(g: schema.Genset, engine: EngineParams, generator: MotorParams):

@@ -117,14 +117,19 @@ class Dataset:
         return f"{partition(cycle)}/part-{lo:09d}-{hi:09d}.parquet"
 
     def done_blocks(self, files: list[str] | None = None) -> set[tuple[int, int]]:
-        """The blocks whose part is at the location for every cycle (one listing of the location)."""
+        """The blocks whose part is at the location for every cycle (one listing of the location); on a
+        local folder a part counts only when it is a readable Parquet file of its block's rows (a
+        truncated or foreign file is not done, and a resume writes it again)."""
         files = self.location.list_files() if files is None else files
         seen: dict[tuple[int, int], set[str]] = {}
         for f in files:
             folder, _, name = f.rpartition("/")
             m = PART_RE.match(name)
             if m and folder.startswith("cycle="):
-                seen.setdefault((int(m.group(1)), int(m.group(2))), set()).add(folder)
+                lo, hi = int(m.group(1)), int(m.group(2))
+                if self.location.local and _part_rows(Path(self.location.join(f))) != hi - lo:
+                    continue
+                seen.setdefault((lo, hi), set()).add(folder)
         want = {partition(c) for c in self.cycles}
         return {b for b, got in seen.items() if want <= got}
 
@@ -138,9 +143,11 @@ class Dataset:
 
 
 def new_manifest(spec: SweepSpec, vehicle: Vehicle, cycles: Sequence[Cycle], fp: dict[str, Any], n: int,
-                 part_size: int) -> dict[str, Any]:
+                 part_size: int, battery_solver: str | None = None) -> dict[str, Any]:
     """The manifest (``_sweep.json``) of a new sweep: what it is, its fingerprint, its inputs' hashes,
-    its blocks and the columns' units (:func:`read_manifest` reads it back)."""
+    its blocks and the columns' units (:func:`read_manifest` reads it back); ``battery_solver``, chosen
+    once for the whole sweep and kept: a resumed sweep whose remaining part is small uses it too, so
+    its rows are exactly an uninterrupted run's (the two solvers agree only to their tolerance)."""
     import time
 
     from qsim._version import __version__
@@ -154,8 +161,18 @@ def new_manifest(spec: SweepSpec, vehicle: Vehicle, cycles: Sequence[Cycle], fp:
                    for c in cycles],
         "n_variants": n, "part_size": part_size,
         "keys": list(spec.keys), "units": units(spec.keys), "layout": "hive: cycle=<name>/part-<lo>-<hi>.parquet",
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "battery_solver": battery_solver,
     }
+
+
+def _part_rows(path: Path) -> int | None:
+    """The rows of a part file, or None if it is not a readable Parquet file."""
+    import pyarrow.parquet as pq
+
+    try:
+        return int(pq.read_metadata(path).num_rows)
+    except Exception:  # noqa: BLE001 - pyarrow raises several types for a truncated or foreign file
+        return None
 
 
 def read_manifest(location: Location) -> dict[str, Any]:
@@ -170,6 +187,17 @@ def read_manifest(location: Location) -> dict[str, Any]:
         raise SweepError(f"unreadable sweep manifest ({type(exc).__name__})", file=mf) from None
     if not isinstance(data, dict) or data.get("qsim_kind") != "sweep":
         raise SweepError("not a qsim sweep manifest", file=mf, fix="give a folder written by 'qsim sweep -o'")
+    for key in ("n_variants", "part_size"):
+        v = data.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 < v < 2 ** 53:
+            raise SweepError(f"corrupt sweep manifest: {key} is {v!r}, not a positive integer", file=mf,
+                             fix="run the sweep again into a new folder")
+    if not isinstance(data.get("cycles"), list) or not isinstance(data.get("fingerprint"), str):
+        raise SweepError("corrupt sweep manifest: no cycles or fingerprint", file=mf,
+                         fix="run the sweep again into a new folder")
+    if data.get("battery_solver") not in (None, "numpy", "numba"):
+        raise SweepError(f"corrupt sweep manifest: battery_solver is {data['battery_solver']!r}", file=mf,
+                         fix="run the sweep again into a new folder")
     return data
 
 
@@ -255,9 +283,18 @@ def read_results(path: str | Path | Location, options: dict[str, Any] | None = N
     files = loc.list_files()
     if not any(PART_RE.match(f.rpartition("/")[2]) for f in files):
         raise SweepError("the sweep dataset has no results yet", file=loc.url, fix="run or --resume the sweep")
+    if loc.local:
+        for f in files:
+            if PART_RE.match(f.rpartition("/")[2]) and _part_rows(Path(loc.join(f))) is None:
+                raise SweepError("a part file is truncated or not Parquet", file=loc.join(f),
+                                 fix="complete the dataset with 'qsim sweep … --resume' (it rewrites that part)")
     fs, root = loc.arrow()
     part = pds.partitioning(pa.schema([("cycle", pa.string())]), flavor="hive")
-    table = pds.dataset(root, filesystem=fs, format="parquet", partitioning=part).to_table()
+    try:
+        table = pds.dataset(root, filesystem=fs, format="parquet", partitioning=part).to_table()
+    except Exception as exc:  # noqa: BLE001 - pyarrow: parts that do not fit together
+        raise SweepError(f"unreadable sweep dataset ({type(exc).__name__})", file=loc.url,
+                         fix="complete it with --resume, or run the sweep again into a new folder") from None
     order = {c["name"]: i for i, c in enumerate(manifest["cycles"])}
     rank = pa.array([order.get(c, len(order)) for c in table.column("cycle").to_pylist()], type=pa.int64())
     table = table.append_column("_rank", rank)

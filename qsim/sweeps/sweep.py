@@ -218,7 +218,8 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
     n = design.n
     fp = fingerprint(spec, base, cycles)
     nworkers = workers or os.cpu_count() or 1
-    manifest = new_manifest(spec, base, cycles, fp, n, int(part_size or default_part_size(n, nworkers)))
+    solver = kernels.for_sweep(n * sum(c.time_s.size - 1 for c in cycles), registry.of(base).sweep_auto_min_intervals)
+    manifest = new_manifest(spec, base, cycles, fp, n, int(part_size or default_part_size(n, nworkers)), solver)
     location = Location(str(output), dict(storage_options or {}))
     # the executor is set up before the folder is created, so an unreachable scheduler leaves nothing
     own = executor is None
@@ -236,8 +237,7 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
                 "units_json": json.dumps(manifest["units"])}
         total = sum(hi - lo for lo, hi in todo)
         done = failed = 0
-        solver = kernels.for_sweep(total * sum(c.time_s.size - 1 for c in cycles),
-                                   registry.of(base).sweep_auto_min_intervals)
+        solver = ds.manifest.get("battery_solver") or manifest["battery_solver"]  # (a resumed sweep: its own)
         if progress:
             progress(0, total)
         if todo:
