@@ -11,7 +11,7 @@ import sys
 
 import click
 
-from qsim._version import __version__
+from qsim._version import DIST_NAME, __version__
 from qsim.cli.common import error_lines, format_option, to_json
 from qsim.kernels import allocator
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
@@ -52,7 +52,7 @@ class QsimGroup(click.Group):
 
 
 @click.group(cls=QsimGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(version=__version__, prog_name="qsim", message="%(prog)s %(version)s")
+@click.version_option(version=__version__, prog_name="qsim", message=f"%(prog)s %(version)s (distribution {DIST_NAME})")
 def cli() -> None:
     """qsim — where a vehicle's energy goes over a drive cycle.
 
@@ -62,7 +62,7 @@ def cli() -> None:
     Environment: QSIM_KERNELS picks the battery SOC solver (and with it how a series hybrid's
     thermostat and power follower run). auto (default): the array solver, except in sweeps of 4
     million variant-intervals or more (a series hybrid's: 0.5 million) when numba is installed
-    (pip install 'qsim[fast]'), which take the compiled one; numba or numpy: always that one.
+    (pip install 'qsim-vehicle[fast]'), which take the compiled one; numba or numpy: always that one.
     QSIM_MALLOC=system keeps glibc's default heap settings (qsim otherwise keeps freed array memory
     for reuse, see the README's Speed section).
 
@@ -88,7 +88,7 @@ def cli() -> None:
 @click.option("--breakdown/--no-breakdown", default=True, show_default=True, help="Show the loss breakdown table.")
 @click.option("--phases", is_flag=True, help="Also report every total and loss line per phase (WLTC phases, FTP bags, …).")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False),
-              help="Also draw plots (.png/.svg/.pdf, needs qsim[plot]); several kinds go to FILE_<kind>.png.")
+              help="Also draw plots (.png/.svg/.pdf, needs qsim-vehicle[plot]); several kinds go to FILE_<kind>.png.")
 @click.option("--plot-kind", default="all", show_default=True, metavar="KIND",
               help="speed, power, soc, engine_map, motor_map, generator_map, losses or all.")
 @click.option("--strategy", type=click.Choice(STRATEGY_NAMES),
@@ -171,8 +171,7 @@ def cycles(fmt):
     if fmt == "json":
         click.echo(to_json(rows))
         return
-    from rich.console import Console
-
+    from qsim.reports.render import console as Console
     from qsim.reports.render import list_table
 
     for r in rows:
@@ -206,8 +205,7 @@ def vehicles(fmt):
     if fmt == "json":
         click.echo(to_json(rows))
         return
-    from rich.console import Console
-
+    from qsim.reports.render import console as Console
     from qsim.reports.render import list_table
 
     Console().print(list_table(rows, [("name", "name", "{}"), ("powertrain", "powertrain", "{}"),
@@ -245,8 +243,9 @@ def show(vehicle, fmt):
     if fmt == "json":
         click.echo(to_json(doc))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     console = Console()
     t = Table(title=f"{veh.name} ({veh.powertrain}) — {veh.source}", title_justify="left", show_header=False)

@@ -47,8 +47,9 @@ def estimate(vehicle, trip, wh_per_km, ambient_temp_c, soc_init, fmt):
     if fmt == "json":
         click.echo(to_json(out))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     km = out["distance_m"] / 1000.0
     what = "battery energy" if registry.get(out["powertrain"]).battery_only else "fuel energy"
@@ -153,8 +154,9 @@ def circuit(vehicle, route, strategies, target_lap_time, laps, initial_speed_kmh
     if fmt == "json":
         click.echo(to_json(rows))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     t = Table(title=f"qsim circuit — {veh.name} on {rt.name} ({rt.lap_length_m / 1000:.3f} km × {rt.laps} lap"
                     f"{'s' if rt.laps > 1 else ''}, {rt.climb_m():.1f} m climb per lap)", title_justify="left")
@@ -233,8 +235,9 @@ def perf(vehicle, grade_speed_kmh, grade, fmt):
     if fmt == "json":
         click.echo(to_json(s))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     t = Table(title=f"qsim perf — {s['vehicle']}", title_justify="left", show_header=False)
     t.add_column("quantity", style="bold")
@@ -275,8 +278,9 @@ def powernet(vehicle, cycle, fmt):
     if fmt == "json":
         click.echo(to_json(out))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     km = out["distance_m"] / 1000.0
     t = Table(title=f"qsim powernet — {out['vehicle']} on {out['cycle']} ({km:.2f} km; loads off: "

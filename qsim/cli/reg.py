@@ -24,7 +24,7 @@ _charger_option = click.option("--charger-efficiency", type=float, default=None,
 
 
 def _console():
-    from rich.console import Console
+    from qsim.reports.render import console as Console
 
     return Console()
 
@@ -233,6 +233,6 @@ def label_command(vehicle, charger_efficiency, fmt):
                   _esc(f["unit"]), _esc(f["method"]))
     console.print(t)
     if doc["charger"]:
-        click.echo(f"charger: {doc['charger']}")
+        console.print(f"charger: {doc['charger']}", markup=False, highlight=False)
     for w in doc["warnings"]:
         click.echo(f"Warning: {w}", err=True)

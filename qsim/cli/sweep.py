@@ -83,8 +83,9 @@ def _print_analysis(a: dict, fmt: str) -> None:
     if fmt == "json":
         click.echo(to_json(a))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     console = Console()
     obj = a["objective"]
@@ -147,7 +148,7 @@ def _with(options):
 @click.option("--resume", is_flag=True, help="Complete the dataset at -o: run only the variants it lacks.")
 @click.option("--workers", type=click.IntRange(1), help="Local worker processes (default: the core count).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on a Dask cluster (tcp://host:8786), or 'local' for "
-              "a dask.distributed LocalCluster (needs qsim[dask]).")
+              "a dask.distributed LocalCluster (needs qsim-vehicle[dask]).")
 @click.option("--connect-timeout", type=click.FloatRange(0.1), default=10.0, show_default=True,
               help="Seconds to wait for the Dask scheduler.")
 @click.option("--build-each", is_flag=True, help="Build every variant's vehicle from the file (slower; the "
@@ -305,8 +306,9 @@ def check(baseline_file, rtol, atol, fmt, junit):
     if fmt == "json":
         click.echo(to_json(report.as_dict()))
     else:
-        from rich.console import Console
         from rich.table import Table
+
+        from qsim.reports.render import console as Console
 
         console = Console()
         bad = [e for e in report.entries if e.status != "ok"]

@@ -42,12 +42,9 @@ def compare(items: tuple[str, ...], fmt: str, soc_init: float | None, trace_miss
     if fmt == "json":
         click.echo(to_json(comparison.to_dict()))
         return
-    from rich.console import Console
+    from qsim.reports.render import console as Console
 
-    console = Console()
-    if not console.is_terminal:  # piped: don't squeeze the columns into 80 characters
-        console = Console(width=max(100, 44 + 24 * len(items)))
-    console.print(comparison_table(comparison))
+    Console().print(comparison_table(comparison))
 
 
 def comparison_table(comparison):
@@ -118,7 +115,7 @@ def _num(v: float | None, noise: float = 0.0, signed: bool = False) -> str:
 def plot(result: str, kind: str, output: str, dpi: int) -> None:
     """Plot a saved RESULT (.parquet from 'qsim run -o'; a VEHICLE:CYCLE spec is run first).
 
-    Needs the plot extra: pip install "qsim[plot]". The map kinds reload the vehicle file named in
+    Needs the plot extra: pip install "qsim-vehicle[plot]". The map kinds reload the vehicle file named in
     the result for its maps.
 
     \b

@@ -1,1 +1,1 @@
-"""Compiled solvers (numba, qsim[fast]) and the choice between them and the array passes."""
+"""Compiled solvers (numba, qsim-vehicle[fast]) and the choice between them and the array passes."""

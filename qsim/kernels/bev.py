@@ -1,4 +1,4 @@
-"""Compiled totals of battery-electric design variants (optional: needs ``numba``, ``qsim[fast]``).
+"""Compiled totals of battery-electric design variants (optional: needs ``numba``, ``qsim-vehicle[fast]``).
 
 A sweep reports one row of totals per variant; the array chain (:func:`qsim.core.chain.evaluate` on
 stacked variants, then :func:`qsim.core.audit.audit` and :func:`qsim.sweeps.summaries.summaries`) gets them by

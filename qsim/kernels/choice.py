@@ -2,7 +2,7 @@
 
 Two solvers of the Rint pack's SOC path give the same numbers (within their 1e-10 tolerance): the
 array fixed point of :func:`qsim.battery.rint.rint` (numpy only) and the compiled loop of
-:mod:`qsim.kernels.rint` (``numba``, the ``qsim[fast]`` extra), faster per interval. A
+:mod:`qsim.kernels.rint` (``numba``, the ``qsim-vehicle[fast]`` extra), faster per interval. A
 conventional car's ``min_fuel`` gear choice likewise has two: the array pass over every gear
 (:func:`qsim.powertrains.conventional.driveline`) and the compiled choice of :mod:`qsim.kernels.gear`, whose costs
 are the array pass's to round-off and which breaks ties by the same rule (:func:`qsim.stages.gearbox.tie`: among
@@ -79,7 +79,7 @@ def _module(name: str = "rint"):
     mod, why = _compiled(name)
     if mod is None and m == "numba":
         raise OptionError(f"QSIM_KERNELS=numba but the compiled solver cannot be loaded ({why})",
-                          fix="pip install 'qsim[fast]' or unset QSIM_KERNELS; with numba installed, set "
+                          fix="pip install 'qsim-vehicle[fast]' or unset QSIM_KERNELS; with numba installed, set "
                               "NUMBA_CACHE_DIR to a writable folder")
     return mod
 

@@ -1,4 +1,4 @@
-"""Compiled gear choice of ``min_fuel`` for a conventional car (optional: needs ``numba``, ``qsim[fast]``).
+"""Compiled gear choice of ``min_fuel`` for a conventional car (optional: needs ``numba``, ``qsim-vehicle[fast]``).
 
 ``gearbox.shift = "min_fuel"`` keeps, per interval, the feasible gear of least fuel. The array chain
 (:func:`qsim.powertrains.conventional.driveline`) finds it by evaluating every stage for every gear on a leading

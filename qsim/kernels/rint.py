@@ -1,4 +1,4 @@
-"""Compiled solver of the Rint pack's SOC path (optional: needs ``numba``, the ``qsim[fast]`` extra).
+"""Compiled solver of the Rint pack's SOC path (optional: needs ``numba``, the ``qsim-vehicle[fast]`` extra).
 
 The state of a battery is truly sequential: the OCV and resistance of an interval are taken at its
 mid-point SOC, which depends on every current before it *and* on its own current. Without a

@@ -10,7 +10,7 @@ from __future__ import annotations
 from qsim.core.errors import QsimError
 from qsim.studies.compare import ResultData
 
-PLOT_FIX = 'pip install "qsim[plot]"'
+PLOT_FIX = 'pip install "qsim-vehicle[plot]"'
 
 COLORS = {"prescribed": "#1f77b4", "achieved": "#ff7f0e", "miss": "#d62728", "wheel": "#1f77b4",
           "brakes": "#d62728", "battery": "#2a9d8f", "motor": "#55a868", "fuel": "#444444",

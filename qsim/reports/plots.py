@@ -1,4 +1,4 @@
-"""Plots of a run (the ``qsim[plot]`` extra): speed, power flows, SOC, map operating points, losses.
+"""Plots of a run (the ``qsim-vehicle[plot]`` extra): speed, power flows, SOC, map operating points, losses.
 
 matplotlib is imported only when a plot is drawn, and always through its object-oriented API on
 an Agg canvas (:class:`matplotlib.figure.Figure` + ``FigureCanvasAgg``): no pyplot, no global

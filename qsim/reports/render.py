@@ -6,6 +6,7 @@ from typing import Any
 
 from rich.console import Console
 from rich.table import Table
+from rich.text import Text
 
 from qsim.core.audit import GROUPS, LABELS
 from qsim.core.units import J_PER_KWH
@@ -60,7 +61,7 @@ def summary_table(s: dict[str, Any], breakdown: bool = True) -> list[Table]:
 
 
 def print_tables(tables, console: Console | None = None) -> None:
-    console = console or Console()
+    console = console or FittingConsole()
     for t in tables:
         console.print(t)
 
@@ -73,3 +74,63 @@ def list_table(rows: list[dict[str, Any]], columns: list[tuple[str, str, str]], 
     for r in rows:
         t.add_row(*[fmt.format(r[key]) if r.get(key) is not None else "" for key, _, fmt in columns])
     return t
+
+
+# --- Fitting tables to the terminal (80 columns in CI logs and pipes) --------------------------------------
+
+def natural_width(table: Table, console: Console) -> int:
+    """The width ``table`` takes with no cell wrapped (its widest rendering)."""
+    from rich.measure import Measurement
+
+    return Measurement.get(console, console.options.update(width=1_000_000, max_width=1_000_000), table).maximum
+
+
+def _cell_text(cell: Any) -> Text:
+    if isinstance(cell, Text):
+        return cell
+    return Text.from_markup(cell) if isinstance(cell, str) else Text(str(cell))
+
+
+def key_value(table: Table) -> Any:
+    """``table`` as ``key: value`` lines, one block per row: what a table too wide for the terminal
+    becomes, so that no cell is cut or broken in the middle of a number.
+
+    A table without a header (key, value columns) gives ``key: value`` lines; one with a header gives
+    each row's first cell as a heading and one ``header: value`` line per further cell (empty cells
+    left out)."""
+    from rich.console import Group
+
+    headers = [_cell_text(c.header).plain.strip() for c in table.columns]
+    cells = [list(c.cells) for c in table.columns]
+    parts: list[Any] = []
+    if table.title:
+        parts.append(_cell_text(table.title))
+    for r in range(table.row_count):
+        row = [_cell_text(col[r]) for col in cells]
+        if not table.show_header:
+            line = Text("  ") + row[0] + Text(": ") + Text(" ").join(row[1:])
+            parts.append(line)
+            continue
+        parts.append(Text("  ") + row[0])
+        for h, v in zip(headers[1:], row[1:], strict=True):
+            if v.plain.strip():
+                parts.append(Text(f"      {h}: ") + v)
+    return Group(*parts)
+
+
+def fit(table: Table, console: Console) -> Any:
+    """``table`` as it is where it fits ``console``'s width, else its :func:`key_value` layout."""
+    return table if natural_width(table, console) <= console.width else key_value(table)
+
+
+class FittingConsole(Console):
+    """A rich console whose tables fit its width: a table that would wrap or cut a cell is printed
+    as ``key: value`` lines instead (:func:`fit`). Without a terminal the width is ``COLUMNS``, or 80."""
+
+    def print(self, *objects: Any, **kwargs: Any) -> None:  # type: ignore[override]
+        super().print(*[fit(o, self) if isinstance(o, Table) else o for o in objects], **kwargs)
+
+
+def console(**kwargs: Any) -> Console:
+    """The console every command prints its tables on (see :class:`FittingConsole`)."""
+    return FittingConsole(**kwargs)

@@ -145,7 +145,7 @@ class Dask(Executor):
             import distributed  # noqa: F401
         except ImportError:
             raise ExecutorError("--scheduler needs dask.distributed, which is not installed",
-                                fix="pip install 'qsim[dask]'") from None
+                                fix="pip install 'qsim-vehicle[dask]'") from None
         import logging
 
         from distributed import Client, LocalCluster

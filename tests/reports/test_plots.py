@@ -138,7 +138,7 @@ def test_missing_matplotlib_names_the_extra(monkeypatch, saved):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(QsimError) as err:
         plots.figure(read_result(saved["compact_bev"]), "speed")
-    assert 'pip install "qsim[plot]"' in err.value.message
+    assert 'pip install "qsim-vehicle[plot]"' in err.value.message
 
 
 def test_cli_plot(tmp_path, saved):
