@@ -26,7 +26,7 @@ LAZY_COMMANDS = {
     "report": ("viz", "report"), "range": ("reg", "range_command"), "label": ("reg", "label_command"),
     "sweep": ("sweep", "sweep"), "table": ("sweep", "table"), "baseline": ("sweep", "baseline"),
     "check": ("sweep", "check"), "estimate": ("real", "estimate"), "circuit": ("real", "circuit"),
-    "perf": ("real", "perf"), "powernet": ("real", "powernet"),
+    "perf": ("real", "perf"), "powernet": ("real", "powernet"), "keys": ("keys", "keys"),
 }
 
 

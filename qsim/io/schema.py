@@ -32,16 +32,16 @@ class Chassis(Strict):
 
 
 class RoadLoadPhysical(Strict):
-    model: Literal["physical"]
-    drag_coefficient: Pos
-    frontal_area_m2: Pos
-    rolling_coefficient: NonNeg
+    model: Literal["physical"] = Field(description="physical: road load from Cd, frontal area and rolling coefficient")
+    drag_coefficient: Pos = Field(description="aerodynamic drag coefficient Cd")
+    frontal_area_m2: Pos = Field(description="frontal area A, m² (F_aero = ½ ρ Cd A v²)")
+    rolling_coefficient: NonNeg = Field(description="rolling resistance coefficient Crr (F_roll = Crr m g cos θ)")
     rolling_coefficient_spm: NonNeg = Field(0.0, description="speed-proportional rolling coefficient, s/m")
-    air_density_kgpm3: Pos = 1.2
+    air_density_kgpm3: Pos = Field(1.2, description="air density ρ, kg/m³")
 
 
 class RoadLoadCoastdown(Strict):
-    model: Literal["coastdown"]
+    model: Literal["coastdown"] = Field(description="coastdown: road load F = A + B v + C v² from a coast-down test")
     a_n: NonNeg = Field(description="coast-down A, N")
     b_nspm: float = Field(description="coast-down B, N/(m/s)")
     c_ns2pm2: Pos = Field(description="coast-down C, N/(m/s)^2")
@@ -49,18 +49,18 @@ class RoadLoadCoastdown(Strict):
 
 
 class Wheel(Strict):
-    radius_m: Pos
+    radius_m: Pos = Field(description="dynamic rolling radius, m")
     inertia_kgm2: NonNeg = Field(0.0, description="all wheels together, kg m^2")
-    adhesion_coefficient: Annotated[float, Field(gt=0, le=2)] | None = None
+    adhesion_coefficient: Annotated[float, Field(gt=0, le=2)] | None = Field(None, description="tyre–road friction coefficient μ for the adhesion limit; default: no limit")
 
 
 class FinalDrive(Strict):
-    model: Literal["constant", "map"] = "constant"
-    ratio: Pos
-    efficiency: Eff = 1.0
+    model: Literal["constant", "map"] = Field("constant", description="constant: one efficiency; map: a torque-loss map")
+    ratio: Pos = Field(description="final drive ratio (input speed / wheel speed)")
+    efficiency: Eff = Field(1.0, description="constant efficiency, both directions (model = 'constant')")
     loss_map: str | None = Field(None, description="torque-loss map (model = 'map'): speed_radps,torque_nm,loss_torque_nm")
-    spin_loss_w: NonNeg = 0.0
-    inertia_kgm2: NonNeg = 0.0
+    spin_loss_w: NonNeg = Field(0.0, description="speed-independent spin loss while turning, W")
+    inertia_kgm2: NonNeg = Field(0.0, description="rotating inertia at the final drive input, kg m^2")
 
     @model_validator(mode="after")
     def _map(self):
@@ -70,13 +70,13 @@ class FinalDrive(Strict):
 
 
 class Gearbox(Strict):
-    model: Literal["constant", "map"] = "constant"
-    ratios: list[Pos] = Field(min_length=1)
-    efficiency: Eff | list[Eff] = 1.0
-    loss_map: str | None = None
-    spin_loss_w: NonNeg = 0.0
+    model: Literal["constant", "map"] = Field("constant", description="constant: efficiencies; map: a torque-loss map")
+    ratios: list[Pos] = Field(min_length=1, description="gear ratios, first gear first (input speed / output speed)")
+    efficiency: Eff | list[Eff] = Field(1.0, description="one efficiency, or one per gear")
+    loss_map: str | None = Field(None, description="torque-loss map (model = 'map'): speed_radps,torque_nm,loss_torque_nm")
+    spin_loss_w: NonNeg = Field(0.0, description="speed-independent spin loss while turning, W")
     inertia_kgm2: NonNeg = Field(0.0, description="at the gearbox input, kg m^2")
-    shift: Literal["min_fuel", "schedule", "cycle"] = "min_fuel"
+    shift: Literal["min_fuel", "schedule", "cycle"] = Field("min_fuel", description="gear choice: min_fuel (lowest fuel per interval), schedule (upshift speeds) or cycle (the cycle's gear column)")
     upshift_speeds_mps: list[Pos] | None = Field(None, description="schedule: vehicle speeds of the upshifts 1→2, 2→3, …")
 
     @model_validator(mode="after")
@@ -96,16 +96,16 @@ class Gearbox(Strict):
 
 
 class MotorMap(Strict):
-    model: Literal["map"]
+    model: Literal["map"] = Field(description="map: efficiency map and torque envelope from files")
     efficiency_map: str = Field(description="bundled name or path: speed_radps,torque_nm,efficiency")
     envelope: str = Field(description="bundled name or path: speed_radps,max_torque_nm,min_torque_nm")
     peak_torque_nm: Pos | None = Field(None, description="scale the map to this peak torque")
     peak_power_w: Pos | None = Field(None, description="scale the map to this peak power")
-    max_power_w: Pos | None = None
-    max_regen_power_w: Pos | None = None
-    max_speed_radps: Pos | None = None
-    inertia_kgm2: NonNeg = 0.0
-    out_of_range: Literal["clip", "extrapolate"] = "clip"
+    max_power_w: Pos | None = Field(None, description="cap on motoring shaft power, W; default: the envelope's")
+    max_regen_power_w: Pos | None = Field(None, description="cap on generating shaft power, W; default: the envelope's")
+    max_speed_radps: Pos | None = Field(None, description="highest machine speed, rad/s; default: the map's")
+    inertia_kgm2: NonNeg = Field(0.0, description="rotor inertia, kg m^2")
+    out_of_range: Literal["clip", "extrapolate"] = Field("clip", description="operating points outside the map: clip to its edge or extrapolate")
 
     @model_validator(mode="after")
     def _scale(self):
@@ -115,50 +115,50 @@ class MotorMap(Strict):
 
 
 class MotorLossModel(Strict):
-    model: Literal["loss_model"]
-    k_copper_w_per_nm2: NonNeg
-    k_iron_w_per_radps: NonNeg = 0.0
-    k_windage_w_per_radps3: NonNeg = 0.0
-    constant_loss_w: NonNeg = 0.0
-    max_torque_nm: Pos
-    max_power_w: Pos
-    max_speed_radps: Pos
-    inertia_kgm2: NonNeg = 0.0
+    model: Literal["loss_model"] = Field(description="loss_model: copper, iron, windage and constant losses")
+    k_copper_w_per_nm2: NonNeg = Field(description="copper loss per torque squared, W/(N m)^2")
+    k_iron_w_per_radps: NonNeg = Field(0.0, description="iron loss per speed, W/(rad/s)")
+    k_windage_w_per_radps3: NonNeg = Field(0.0, description="windage loss per speed cubed, W/(rad/s)^3")
+    constant_loss_w: NonNeg = Field(0.0, description="constant loss while turning, W")
+    max_torque_nm: Pos = Field(description="peak torque, N m")
+    max_power_w: Pos = Field(description="peak shaft power, W")
+    max_speed_radps: Pos = Field(description="highest machine speed, rad/s")
+    inertia_kgm2: NonNeg = Field(0.0, description="rotor inertia, kg m^2")
 
 
 class MotorDC(Strict):
-    model: Literal["dc"]
+    model: Literal["dc"] = Field(description="dc: DC-equivalent machine (back-EMF, resistance)")
     back_emf_v_per_krpm: Pos = Field(description="back-EMF constant, V per 1000 rpm (DC-equivalent)")
     resistance_ohm: Pos = Field(description="armature (DC-equivalent) resistance")
-    no_load_current_a: NonNeg = 0.0
-    max_current_a: Pos
-    controller_efficiency: Eff = 1.0
+    no_load_current_a: NonNeg = Field(0.0, description="current drawn at no load, A")
+    max_current_a: Pos = Field(description="current limit, A")
+    controller_efficiency: Eff = Field(1.0, description="controller (inverter) efficiency")
     inductance_h: NonNeg | None = Field(None, description="recorded only: no effect in a quasi-static model")
     pole_pairs: Annotated[int, Field(ge=1)] | None = Field(None, description="recorded only")
-    max_speed_radps: Pos | None = None
-    inertia_kgm2: NonNeg = 0.0
+    max_speed_radps: Pos | None = Field(None, description="highest machine speed, rad/s; default: where the back-EMF reaches the bus voltage")
+    inertia_kgm2: NonNeg = Field(0.0, description="rotor inertia, kg m^2")
 
 
 Motor = Annotated[MotorMap | MotorLossModel | MotorDC, Field(discriminator="model")]
 
 
 class Engine(Strict):
-    model: Literal["map"] = "map"
+    model: Literal["map"] = Field("map", description="map: fuel map and torque envelope from files")
     fuel_map: str = Field(description="bundled name or path: speed_radps,torque_nm,fuel_rate_gps (or bsfc_gpkwh)")
     envelope: str = Field(description="bundled name or path: speed_radps,max_torque_nm,closed_throttle_torque_nm")
-    peak_torque_nm: Pos | None = None
-    peak_power_w: Pos | None = None
-    idle_speed_radps: Pos
-    launch_speed_radps: Pos | None = None
-    idle_fuel_rate_gps: NonNeg | None = None
-    max_speed_radps: Pos | None = None
-    fuel: Literal["gasoline", "diesel", "custom"] = "gasoline"
-    lhv_jpkg: Pos | None = None
-    density_kgpl: Pos | None = None
+    peak_torque_nm: Pos | None = Field(None, description="scale the maps to this peak torque, N m")
+    peak_power_w: Pos | None = Field(None, description="scale the maps to this peak power, W")
+    idle_speed_radps: Pos = Field(description="idle speed, rad/s")
+    launch_speed_radps: Pos | None = Field(None, description="engine speed while the clutch slips at launch, rad/s; default: idle")
+    idle_fuel_rate_gps: NonNeg | None = Field(None, description="fuel rate at idle, g/s; default: from the map at zero torque")
+    max_speed_radps: Pos | None = Field(None, description="highest engine speed, rad/s; default: the map's")
+    fuel: Literal["gasoline", "diesel", "custom"] = Field("gasoline", description="fuel: its lower heating value, density and CO2 per gram (custom: give them)")
+    lhv_jpkg: Pos | None = Field(None, description="lower heating value, J/kg (fuel = 'custom', or to override)")
+    density_kgpl: Pos | None = Field(None, description="fuel density, kg/l (fuel = 'custom', or to override)")
     co2_gpg: Pos | None = Field(None, description="g CO2 per g fuel")
-    fuel_cut: bool = True
-    stop_at_standstill: bool = False
-    inertia_kgm2: NonNeg = 0.0
+    fuel_cut: bool = Field(True, description="no fuel while the engine is dragged (closed throttle, overrun)")
+    stop_at_standstill: bool = Field(False, description="stop-start: engine off at standstill")
+    inertia_kgm2: NonNeg = Field(0.0, description="crank and flywheel inertia, kg m^2")
 
     @model_validator(mode="after")
     def _check(self):
@@ -177,19 +177,19 @@ class Battery(Strict):
     kibam_c: Annotated[float, Field(gt=0, le=1)] | None = Field(None, description="kibam: available-well fraction")
     kibam_k_per_s: Pos | None = Field(None, description="kibam: rate constant k (Manwell & McGowan), 1/s")
     cell: str = Field(description="bundled name or path: temperature_c,soc,ocv_v,r_discharge_ohm,r_charge_ohm,capacity_ah,coulombic_efficiency")
-    cells_series: Annotated[int, Field(ge=1)]
-    cells_parallel: Annotated[int, Field(ge=1)] = 1
+    cells_series: Annotated[int, Field(ge=1)] = Field(description="cells in series")
+    cells_parallel: Annotated[int, Field(ge=1)] = Field(1, description="cells in parallel")
     capacity_ah: Pos | None = Field(None, description="per cell; default from the table")
-    coulombic_efficiency: Eff | None = None
-    temperature_c: float = 25.0
-    soc_init: Frac = 0.9
-    soc_min: Frac = 0.0
-    soc_max: Frac = 1.0
-    max_discharge_power_w: Pos | None = None
-    max_charge_power_w: Pos | None = None
-    max_current_a: Pos | None = None
-    min_cell_voltage_v: NonNeg | None = None
-    max_cell_voltage_v: Pos | None = None
+    coulombic_efficiency: Eff | None = Field(None, description="charge out / charge in; default from the table")
+    temperature_c: float = Field(25.0, description="cell temperature at which the table is read, °C")
+    soc_init: Frac = Field(0.9, description="state of charge at the start of a run")
+    soc_min: Frac = Field(0.0, description="lowest usable state of charge")
+    soc_max: Frac = Field(1.0, description="highest usable state of charge")
+    max_discharge_power_w: Pos | None = Field(None, description="pack discharge power limit at the terminals, W")
+    max_charge_power_w: Pos | None = Field(None, description="pack charge power limit at the terminals, W")
+    max_current_a: Pos | None = Field(None, description="pack current limit, A")
+    min_cell_voltage_v: NonNeg | None = Field(None, description="lowest cell terminal voltage, V")
+    max_cell_voltage_v: Pos | None = Field(None, description="highest cell terminal voltage, V")
     cell_mass_kg: Pos | None = Field(None, description="if given, the pack mass is added to chassis.mass_kg")
 
     @model_validator(mode="after")
@@ -213,15 +213,15 @@ class Battery(Strict):
 
 class Brakes(Strict):
     regen_share: Frac = Field(1.0, description="share of braking on the driven axle, available for regeneration")
-    regen_min_speed_mps: NonNeg = 0.0
+    regen_min_speed_mps: NonNeg = Field(0.0, description="below this vehicle speed braking is all friction, m/s")
     regen_max_power_w: Pos | None = Field(None, description="at the machine shaft")
     regen_max_torque_nm: Pos | None = Field(None, description="at the machine shaft")
 
 
 class Accessories(Strict):
-    electrical_power_w: NonNeg = 0.0
-    mechanical_power_w: NonNeg = 0.0
-    alternator_efficiency: Eff = 1.0
+    electrical_power_w: NonNeg = Field(0.0, description="constant electric accessory load, W")
+    mechanical_power_w: NonNeg = Field(0.0, description="constant load on the engine shaft (pumps, fans), W")
+    alternator_efficiency: Eff = Field(1.0, description="conventional: electric load / engine shaft power without a [power_net]")
 
 
 class Charger(Strict):
@@ -231,7 +231,7 @@ class Charger(Strict):
     power, lists ``dc_power_w`` and ``efficiency`` (linear interpolation, clamped at the ends).
     """
 
-    model: Literal["constant", "table"] = "constant"
+    model: Literal["constant", "table"] = Field("constant", description="constant: one efficiency; table: efficiency against DC power")
     efficiency: Eff | list[Eff] = Field(description="DC energy out / AC energy in; a list for model = 'table'")
     dc_power_w: list[Pos] | None = Field(None, description="model = 'table': DC powers of the efficiency list, W")
     charge_power_w: Pos = Field(7000.0, description="DC power into the battery terminals while recharging, W "
@@ -267,11 +267,11 @@ class PowerNetBattery(Strict):
     """Low-voltage battery, Rint: OCV linear in SOC, constant internal resistance."""
 
     nominal_voltage_v: Literal[12, 42] = Field(12, description="12 V or 42 V power net")
-    capacity_ah: Pos = 70.0
+    capacity_ah: Pos = Field(70.0, description="LV battery capacity, Ah")
     resistance_ohm: Pos | None = Field(None, description="internal resistance, Ω; default 8 mΩ × (V/12)")
     ocv_empty_v: Pos | None = Field(None, description="OCV at SOC 0, V; default 11.8 V × (V/12)")
     ocv_full_v: Pos | None = Field(None, description="OCV at SOC 1, V; default 12.7 V × (V/12)")
-    soc_init: Frac = 0.8
+    soc_init: Frac = Field(0.8, description="LV battery state of charge at the start")
     soc_min: Frac = Field(0.6, description="lower end of the SOC window of the braking-charge rule")
     soc_max: Frac = Field(0.9, description="upper end of the SOC window of the braking-charge rule")
     max_charge_power_w: Pos = Field(700.0, description="charge acceptance at the terminals, W")
@@ -326,8 +326,8 @@ def _hysteresis(model):
 class ThermostatControl(Strict):
     """Genset on below soc_low until above soc_high, at power_w (default: best-efficiency point)."""
 
-    soc_low: Frac = 0.5
-    soc_high: Frac = 0.7
+    soc_low: Frac = Field(0.5, description="genset switches on below this SOC")
+    soc_high: Frac = Field(0.7, description="genset switches off above this SOC")
     power_w: Pos | None = Field(None, description="genset electric output while on, W; default: best efficiency")
 
     _check = model_validator(mode="after")(_hysteresis)
@@ -336,8 +336,8 @@ class ThermostatControl(Strict):
 class PowerFollowerControl(Strict):
     """Genset follows the bus demand (+ charge_power_w below soc_low until above soc_high)."""
 
-    soc_low: Frac = 0.5
-    soc_high: Frac = 0.7
+    soc_low: Frac = Field(0.5, description="charging starts below this SOC")
+    soc_high: Frac = Field(0.7, description="charging stops above this SOC")
     on_power_w: NonNeg | None = Field(None, description="demand from which the genset runs, W; default: lowest "
                                       "power at 90 % of the genset's best efficiency")
     charge_power_w: NonNeg | None = Field(None, description="added to the demand while charging, W; default: "
@@ -353,7 +353,7 @@ class EcmsControl(Strict):
 
 
 class DpControl(Strict):
-    soc_grid_points: Annotated[int, Field(ge=11, le=20001)] = 500
+    soc_grid_points: Annotated[int, Field(ge=11, le=20001)] = Field(500, description="SOC grid points of the dynamic programme")
     soc_min: Frac | None = Field(None, description="grid window; default: battery.soc_min")
     soc_max: Frac | None = Field(None, description="grid window; default: battery.soc_max")
     engine_state: bool | None = Field(None, description="carry the engine state; default: when the genset has a "
@@ -369,7 +369,7 @@ class DpControl(Strict):
 class Control(Strict):
     """Supervisory control of a series hybrid (see qsim.strategies.registry)."""
 
-    strategy: Literal[NAMES] = THERMOSTAT  # (Literal of a tuple: each name one choice)
+    strategy: Literal[NAMES] = Field(THERMOSTAT, description="supervisory strategy of the genset")  # (Literal of a tuple: each name one choice)
     soc_target: Frac | None = Field(None, description="SOC the strategies sustain; default: battery.soc_init")
     soc_iteration: bool = Field(False, description="rule strategies: iterate the initial SOC until the cycle "
                                 "ends where it started")
@@ -384,10 +384,10 @@ class Control(Strict):
 
 
 class VehicleSpec(Strict):
-    schema_version: int
-    name: str
-    description: str = ""
-    powertrain: Literal[registry.NAMES]  # type: ignore[valid-type]  # (the registry's names, one source)
+    schema_version: int = Field(description="version of the vehicle file format; 1")
+    name: str = Field(description="the vehicle's name in reports and baselines")
+    description: str = Field("", description="free text shown by qsim vehicles and qsim show")
+    powertrain: Literal[registry.NAMES] = Field(description="powertrain plug-in: which sections the file needs and which stages run")  # type: ignore[valid-type]  # (the registry's names, one source)
     chassis: Chassis
     road_load: Annotated[RoadLoadPhysical | RoadLoadCoastdown, Field(discriminator="model")]
     wheel: Wheel
