@@ -29,7 +29,8 @@ from qsim.io.resources import resolve
 
 F64 = NDArray[np.float64]
 
-SPEED_COLUMNS = {"speed_mps": 1.0, "speed_kmh": 1.0 / 3.6, "speed_mph": 0.44704}
+SPEED_COLUMNS = {"speed_mps": 1.0, "speed_kmh": 1.0 / 3.6, "speed_kph": 1.0 / 3.6, "speed_mph": 0.44704}
+TRACK_SUFFIXES = (".gpx", ".tcx", ".fit")  # recorded GPS tracks: `qsim trip import` makes cycles of them
 GRADE_COLUMNS = ("grade", "grade_pct", "grade_rad", "elevation_m")
 KNOWN_COLUMNS = {"time_s", *SPEED_COLUMNS, *GRADE_COLUMNS, "gear", "wind_mps", "phase"}
 
@@ -151,15 +152,18 @@ def read_cycle_csv(path: str | Path, name: str | None = None) -> Cycle:
     """Read and validate a cycle CSV (see the README for the accepted columns)."""
     path = Path(path)
     label = str(path)
+    if path.suffix.lower() in TRACK_SUFFIXES:
+        raise CycleError(f"a recorded {path.suffix.lower()[1:].upper()} track, not a cycle CSV", file=label,
+                         fix=f"convert it first: qsim trip import {path} -o {path.stem}.csv")
     table = read_csv_table(path, CycleError, "time_s,speed_mps")
-    header, data_rows, cols, raw = table.header, table.rows, table.columns, table.raw
+    header, n_rows, cols, raw = table.header, table.n_rows, table.columns, table.raw
     if "time_s" not in cols:
         hint = "a column time_s is required"
         raise CycleError("no time_s column", file=label, fix=hint + f"; the header is {','.join(header)}")
     speed_cols = [c for c in SPEED_COLUMNS if c in cols]
     if not speed_cols:
         raise CycleError("no speed column", file=label,
-                         fix="give exactly one of speed_mps, speed_kmh, speed_mph")
+                         fix="give exactly one of speed_mps, speed_kmh (or speed_kph), speed_mph")
     if len(speed_cols) > 1:
         raise CycleError(f"two speed columns ({', '.join(speed_cols)})", file=label,
                          fix="keep exactly one of speed_mps, speed_kmh, speed_mph")
@@ -167,8 +171,8 @@ def read_cycle_csv(path: str | Path, name: str | None = None) -> Cycle:
     if len(grade_cols) > 1:
         raise CycleError(f"two grade columns ({', '.join(grade_cols)})", file=label,
                          fix="keep one of grade, grade_pct, grade_rad, elevation_m")
-    if len(data_rows) < 2:
-        raise CycleError(f"{len(data_rows)} data row(s); a cycle needs at least two", file=label,
+    if n_rows < 2:
+        raise CycleError(f"{n_rows} data row(s); a cycle needs at least two", file=label,
                          fix="add rows: T samples make T-1 intervals")
     column = table.numbers
 

@@ -62,6 +62,8 @@ def locate(name_or_path: str | Path, kind: str, base_dir: Path | str | None = No
         candidates.insert(0, os.path.join(base_dir, p))
     if "/" not in text and "\\" not in text:
         candidates.append(os.path.join(_data_dir_str(kind), text + KINDS[kind]))
+        if text != text.lower():  # bundled names match whatever the case (UDDS, WLTC_class3b)
+            candidates.append(os.path.join(_data_dir_str(kind), text.lower() + KINDS[kind]))
     for c in candidates:
         try:
             st = os.stat(c)

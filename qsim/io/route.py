@@ -179,7 +179,7 @@ def read_route_csv(path: str | Path, name: str | None = None, laps: int = 1) -> 
     path = Path(path)
     label = str(path)
     table = read_csv_table(path, RouteError, "distance_m,elevation_m")
-    header, body, cols, raw = table.header, table.rows, table.columns, table.raw
+    header, n_rows, cols, raw = table.header, table.n_rows, table.columns, table.raw
     if "distance_m" not in cols:
         if "distance_km" in cols:
             raise RouteError("distance is given in km (distance_km)", file=label,
@@ -196,8 +196,8 @@ def read_route_csv(path: str | Path, name: str | None = None, laps: int = 1) -> 
     if len(grade_cols) > 1:
         raise RouteError(f"two grade columns ({', '.join(grade_cols)})", file=label,
                          fix="keep one of grade, grade_pct, elevation_m")
-    if len(body) < 2:
-        raise RouteError(f"{len(body)} data row(s); a route needs at least two", file=label,
+    if n_rows < 2:
+        raise RouteError(f"{n_rows} data row(s); a route needs at least two", file=label,
                          fix="add rows: N points make N-1 sections")
     column = table.numbers
 

@@ -30,6 +30,7 @@ CSV_COLUMNS: dict[str, tuple[str, ...]] = {
     "speed_mps": ("speed_mps",),
     "speed_kmh": ("speed_kmh", "speed_kph"),
     "grade": ("grade",),
+    "grade_pct": ("grade_pct",),
     "heading_rad": ("heading_rad",),
     "curvature_1pm": ("curvature_1pm",),
 }
@@ -250,7 +251,11 @@ def read_trip_csv(path: str | Path, columns: Mapping[str, str] | None = None) ->
         raise TripError(f"not a readable CSV file: {exc}", file=label, fix="give a plain CSV file") from None
     header = parsed[0][1]
     rows = parsed[1:]
+    if delimiter != ",":  # a ;- or tab-separated export may write decimal commas (0,5): read them as points
+        rows = [(line, [c.replace(",", ".") for c in r]) for line, r in rows]
     found = _find_columns(header, columns or {}, label)
+    if "grade" in found and "grade_pct" in found:
+        raise TripError("two grade columns (grade, grade_pct)", file=label, fix="keep one of them")
     if "time" not in found:
         raise TripError("no time column", file=label,
                         fix="name it one of " + ", ".join(CSV_COLUMNS["time"])
@@ -284,6 +289,12 @@ def read_trip_csv(path: str | Path, columns: Mapping[str, str] | None = None) ->
             data[out] = _numbers(rows, found[key], names[key], label)
     if "speed_kmh" in found:
         data["speed_mps"] = _numbers(rows, found["speed_kmh"], names["speed_kmh"], label) / 3.6
+    if "grade_pct" in found:
+        data["grade"] = _numbers(rows, found["grade_pct"], names["grade_pct"], label) / 100.0
+    unused = [h.strip() for j, h in enumerate(header) if j not in found.values() and h.strip()]
+    if unused:
+        notes.append("column" + ("s " if len(unused) > 1 else " ") + ", ".join(unused) + " not used "
+                     "(not a field qsim reads; --columns maps a field to another name)")
     return data, notes
 
 
