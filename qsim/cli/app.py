@@ -80,7 +80,8 @@ def cli() -> None:
 @click.argument("vehicle")
 @click.argument("cycle")
 @format_option
-@click.option("--output", "-o", type=click.Path(dir_okay=False), help="Write the time series (.parquet or .csv).")
+@click.option("--output", "-o", type=click.Path(dir_okay=False),
+              help="Write the time series (.parquet, or a plain .csv with its provenance in FILE.json).")
 @click.option("--soc-init", type=float, help="Initial state of charge (fraction), overrides the vehicle's.")
 @click.option("--trace-miss", type=click.Choice(["flag", "follow"]), default="flag", show_default=True,
               help="flag: evaluate the prescribed trace and report misses; follow: evaluate the achievable trace.")
@@ -147,7 +148,10 @@ def run(vehicle, cycle, fmt, output, soc_init, trace_miss, strict, breakdown, ph
 
             print_phase_report(report)
         if output:
-            click.echo(f"time series written to {output}")
+            from pathlib import Path
+
+            extra = f" (provenance and units: {Path(output).name}.json)" if output.lower().endswith(".csv") else ""
+            click.echo(f"time series written to {output}{extra}")
     if s["trace_miss_s"] > 0:
         click.echo(f"Warning: {s['vehicle']} misses the {s['cycle']} trace for {s['trace_miss_s']:.0f} s "
                    f"(limited by {s['trace_miss_limit']})", err=True)

@@ -111,9 +111,7 @@ def write_timeseries(result, path: str | Path) -> Path:
     else:
         meta = metadata(result)
 
-        def write_csv(fh) -> None:
-            fh.write(f"# qsim {meta['qsim_version']}: vehicle {meta['vehicle']} ({meta['vehicle_sha256'][:12]}), "
-                     f"cycle {meta['cycle']} ({meta['cycle_sha256'][:12]})\n")
+        def write_csv(fh) -> None:  # plain: header row, then numbers (pd.read_csv reads it as it is)
             w = csv.writer(fh)
             names = list(cols)
             w.writerow(names)
@@ -123,7 +121,18 @@ def write_timeseries(result, path: str | Path) -> Path:
                             (int(x) if isinstance(x, (bool, np.bool_)) else x) for x in row])
 
         atomic_write(path, write_csv, mode="w")
+        sidecar = sidecar_path(path)
+        doc = {k: json.loads(v) if k.endswith("_json") else v for k, v in meta.items()}
+        text = json.dumps({k.removesuffix("_json"): v for k, v in doc.items()}, indent=2)
+        atomic_write(sidecar, lambda fh: fh.write(text + "\n"), mode="w")
     return path
+
+
+def sidecar_path(csv_path: str | Path) -> Path:
+    """Where a CSV time series' provenance goes: ``run.csv`` -> ``run.csv.json`` (qsim version, vehicle and
+    cycle with their SHA-256, the run's summary, every column's unit). The CSV itself stays plain."""
+    p = Path(csv_path)
+    return p.with_name(p.name + ".json")
 
 
 def read_result_parquet(path: str | Path) -> tuple[Any, dict[str, Any]]:

@@ -90,9 +90,17 @@ def test_run_writes_the_time_series(tmp_path, suffix):
     res = invoke("run", "compact_bev", "nycc", "-o", str(out))
     assert res.exit_code == 0 and out.is_file()
     n = qsim.load_cycle("nycc").time_s.size - 1  # one row per interval
-    if suffix == ".csv":
-        lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("#")]
-        assert len(lines) == n + 1 and lines[0].startswith("time_s,")
+    if suffix == ".csv":  # plain: pandas reads it without options; the provenance is in the sidecar
+        import pandas as pd
+
+        df = pd.read_csv(out)
+        assert len(df) == n and df.columns[0] == "time_s" and df["time_s"].dtype.kind == "f"
+        assert df["time_s"].iloc[-1] == pytest.approx(qsim.load_cycle("nycc").time_s[-1])
+        side = json.loads((tmp_path / "ts.csv.json").read_text())
+        assert side["qsim_version"] == qsim.__version__ and side["vehicle"] == "compact_bev"
+        assert len(side["vehicle_sha256"]) == 64 and side["units"]["time_s"] == "s"
+        assert side["summary"]["distance_m"] == pytest.approx(qsim.load_cycle("nycc").distance_m)
+        assert "(provenance and units: ts.csv.json)" in res.stdout
     else:
         pq = pytest.importorskip("pyarrow.parquet")
         table = pq.read_table(out)
