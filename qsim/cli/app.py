@@ -86,7 +86,7 @@ def cli() -> None:
 @click.option("--trace-miss", type=click.Choice(["flag", "follow"]), default="flag", show_default=True,
               help="flag: evaluate the prescribed trace and report misses; follow: evaluate the achievable trace.")
 @click.option("--strict", is_flag=True, help=f"Exit with code {EXIT_TRACE_MISS} if the vehicle misses the trace.")
-@click.option("--breakdown/--no-breakdown", default=True, show_default=True, help="Show the loss breakdown table.")
+@click.option("--breakdown/--no-breakdown", default=True, show_default=True, help="Show the loss breakdown tables (with --phases: per phase too).")
 @click.option("--phases", is_flag=True, help="Also report every total and loss line per phase (WLTC phases, FTP bags, …).")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False),
               help="Also draw plots (.png/.svg/.pdf, needs qsim-vehicle[plot]); several kinds go to FILE_<kind>.png.")
@@ -146,7 +146,7 @@ def run(vehicle, cycle, fmt, output, soc_init, trace_miss, strict, breakdown, ph
         if phases:
             from qsim.cli.reg import print_phase_report
 
-            print_phase_report(report)
+            print_phase_report(report, breakdown=breakdown)
         if output:
             from pathlib import Path
 

@@ -82,3 +82,31 @@ def reports_errors(interrupted: str = "interrupted"):
         return wrapper
 
     return deco
+
+
+@contextlib.contextmanager
+def progress_bar(total: int):
+    """A transient rich progress bar on stderr for work of ``total`` steps that can take seconds; yields
+    ``step(description)``, called before each step. Shown only on a terminal (CI logs and pipes get
+    nothing; ``TTY_COMPATIBLE=1 TTY_INTERACTIVE=1`` force it)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    if not console.is_interactive:
+        yield lambda description: None
+        return
+    with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), console=console, transient=True) as bar:
+        task = bar.add_task("", total=total)
+        started = [False]
+
+        def step(description: str) -> None:
+            if started[0]:
+                bar.advance(task)
+            started[0] = True
+            bar.update(task, description=description)
+
+        yield step
+        if started[0]:
+            bar.advance(task)  # the last step done

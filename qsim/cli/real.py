@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import click
 
-from qsim.cli.common import format_option, to_json
+from qsim.cli.common import format_option, progress_bar, to_json
 from qsim.core.errors import OptionError
 from qsim.powertrains import registry
 
@@ -140,14 +140,19 @@ def circuit(vehicle, route, strategies, target_lap_time, laps, initial_speed_kmh
     kw = {"initial_speed_mps": initial_speed_kmh / 3.6, "step_m": step_m,
           "max_speed_mps": None if max_speed_kmh is None else max_speed_kmh / 3.6}
     results = []
-    for s in _parse_strategies(strategies, veh.motor.model if veh.motor is not None else ""):
-        if isinstance(s, Strategy):
-            results.append(run(veh, rt, s, **kw))
-        elif target_lap_time is None:
+    specs = _parse_strategies(strategies, veh.motor.model if veh.motor is not None else "")
+    for s in specs:
+        if not isinstance(s, Strategy) and target_lap_time is None:
             raise OptionError(f"strategy {s} has no value and no --target-lap-time is given",
                               fix=f"write {s}=VALUE or give --target-lap-time SECONDS")
-        else:
-            results.append(tune(veh, rt, s, target_lap_time, **kw))
+    with progress_bar(len(specs)) as step:  # tuning takes seconds per strategy
+        for s in specs:
+            if isinstance(s, Strategy):
+                step(f"driving {s.kind}")
+                results.append(run(veh, rt, s, **kw))
+            else:
+                step(f"tuning {s} to a {target_lap_time:g} s lap")
+                results.append(tune(veh, rt, s, target_lap_time, **kw))
     rows = [r.summary(0) for r in results]
     if output:
         _write_profiles(output, results)

@@ -66,8 +66,8 @@ def phase_report(result) -> list[dict[str, Any]]:
     return phase_summaries(result)
 
 
-def print_phase_report(rows: list[dict[str, Any]], console=None) -> None:
-    """Two tables: totals per phase, and every loss line per phase (kWh), with the cycle total."""
+def print_phase_report(rows: list[dict[str, Any]], console=None, breakdown: bool = True) -> None:
+    """Two tables: totals per phase, and (``breakdown``) every loss line per phase (kWh), with the cycle total."""
     from rich.table import Table
 
     from qsim.core.audit import GROUPS
@@ -91,6 +91,8 @@ def print_phase_report(rows: list[dict[str, Any]], console=None) -> None:
         cells += [_kwh(r["regen_j"]), f"{r['trace_miss_s']:.0f}"]
         t.add_row(*cells)
     console.print(t)
+    if not breakdown:
+        return
     t2 = Table(title="Where the energy goes, per phase (kWh)", title_justify="left")
     t2.add_column("group / line")
     for n in names:

@@ -25,7 +25,8 @@ SINKS = ("aero", "rolling", "grade", "kinetic", "friction_brakes", "final_drive"
          "lv_battery_charge")
 SOURCES = ("fuel", "battery_stored", "unserved")
 GROUPS = {
-    "road": ("aero", "rolling", "grade", "kinetic", "friction_brakes"),
+    "road": ("aero", "rolling", "grade", "kinetic"),
+    "brakes": ("friction_brakes",),  # (the vehicle's own brakes, not the road's load)
     "driveline": ("final_drive", "gearbox", "geared_inertia", "clutch_slip"),
     "machines": ("motor", "generator"),
     "engine": ("engine",),

@@ -98,7 +98,8 @@ def trace_miss(flows: Flows, n: int | None) -> dict[str, Any]:
     if n is None:  # one run: the same figures along its one time axis
         if not lim.missed.any():
             return trace_met(None)
-        worst = int(np.argmax(lim.shortfall_w))
+        # the largest power shortfall; where none has one (a speed limit), the first missed interval
+        worst = int(np.argmax(np.where(lim.missed, lim.shortfall_w, -1.0)))
         limiting = lim.limiting  # (a property: computed once here)
         tally = [int(np.count_nonzero(limiting == i)) for i in range(len(lim.names))]
         return {"trace_miss_s": float(integrate(lim.missed, iv.dt_s)),
@@ -113,7 +114,7 @@ def trace_miss(flows: Flows, n: int | None) -> dict[str, Any]:
     out: dict[str, Column] = {"trace_miss_s": col(integrate(lim.missed, iv.dt_s), n),
                               "trace_miss_intervals": np.count_nonzero(missed, axis=-1).astype(np.int64)}
     shortfall = np.broadcast_to(lim.shortfall_w, (n, iv.n))
-    worst = np.argmax(shortfall, axis=-1)
+    worst = np.argmax(np.where(missed, shortfall, -1.0), axis=-1)  # (as for one run)
     rows = np.arange(n)
     out["trace_miss_worst_shortfall_w"] = np.where(any_miss, shortfall[rows, worst], 0.0)
     out["trace_miss_worst_time_s"] = np.where(any_miss, np.broadcast_to(iv.time_s, (n, iv.n))[rows, worst], np.nan)

@@ -25,16 +25,28 @@ FORMATS = (".parquet", ".csv")
 
 def check_output_path(path: str | Path, suffixes: tuple[str, ...], what: str) -> Path:
     """``path`` as a Path, or a :class:`QsimError` unless it ends in one of ``suffixes`` (lower case,
-    with the dot) and its folder exists — checked before any work, so a bad ``-o`` fails fast."""
+    with the dot) and its folder exists or can be made (:func:`make_folder`) — checked before any work, so a
+    bad ``-o`` fails fast."""
     path = Path(path)
     if path.suffix.lower() not in suffixes:
         raise OptionError(f"unknown {what} format {path.suffix or '(none)'}", file=str(path),
                           fix=f"use a {', '.join(suffixes[:-1]) + ' or ' if len(suffixes) > 1 else ''}"
                               f"{suffixes[-1]} file name")
+    make_folder(path)
+    return path
+
+
+def make_folder(path: Path) -> Path:
+    """The folder of output ``path``, created with its parents if missing (``-o out/run.png`` works on a
+    fresh checkout), or a :class:`QsimError` where it cannot be."""
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
-        raise QsimError("output folder does not exist", file=str(path), fix="create the folder first")
-    return path
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise QsimError(f"cannot create the output folder {folder}: {exc.strerror}", file=str(path),
+                            fix="choose an output path in a writable folder") from None
+    return folder
 
 
 def _umask() -> int:
@@ -50,9 +62,7 @@ def atomic_write(path: str | Path, write, mode: str = "wb") -> None:
     flushed to disk before the rename, so ``path`` is always either the old file or the whole new one.
     """
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise QsimError("output folder does not exist", file=str(path), fix="create the folder first")
+    folder = make_folder(path)
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     except OSError as exc:

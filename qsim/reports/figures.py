@@ -21,6 +21,16 @@ def energy_text(j: float) -> str:
     return f"{kwh(j)} kWh"
 
 
+def _stored_row(s: dict[str, Any]) -> list[tuple[str, str]]:
+    """The stored-energy change (the breakdown's battery source): the electrochemical energy plus the
+    Coulombic loss, said so, so that two battery figures a few Wh apart are not a puzzle."""
+    stored = s.get("sources_j", {}).get("battery_stored")
+    coulombic = s.get("losses_j", {}).get("battery_coulombic", 0.0)
+    if stored is None or not coulombic:
+        return []
+    return [("battery stored energy", f"{kwh(stored)} kWh  (+{kwh(coulombic)} kWh Coulombic loss)")]
+
+
 def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
     """The summary's headline numbers as (label, formatted value) rows."""
     km = s["distance_m"] / 1000.0
@@ -34,6 +44,7 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
         rows += [("battery energy (electrochemical)", (f"{kwh(s['battery_j'])} kWh  "
                    f"({s['electric_wh_per_km']:.1f} Wh/km)")),
                  ("battery energy (terminals)", f"{kwh(s['battery_terminal_j'])} kWh"),
+                 *_stored_row(s),
                  ("SOC", f"{s['soc_start']:.4f} → {s['soc_end']:.4f}")]
     if s.get("regen_j"):
         rows.append(("regenerated (machine shaft)", f"{kwh(s['regen_j'])} kWh"))
@@ -48,9 +59,14 @@ def key_figures(s: dict[str, Any]) -> list[tuple[str, str]]:
             rows.append(("vs dynamic-programming optimum", (f"{s['dp_fuel_cs_corrected_l_per_100km']:.3f} "
                           f"L/100 km  (gap {s['dp_gap_pct']:+.2f} %)")))
     miss = s["trace_miss_s"]
-    rows.append(("trace miss", "none" if miss == 0 else
-                 f"{miss:.0f} s, limited by {s['trace_miss_limit']}, worst shortfall "
-                 f"{s['trace_miss_worst_shortfall_w'] / 1000:.1f} kW at t = {s['trace_miss_worst_time_s']:.0f} s"))
+    if miss == 0:
+        rows.append(("trace miss", "none"))
+    elif s["trace_miss_worst_shortfall_w"] >= 50.0:  # (shown to 0.1 kW)
+        rows.append(("trace miss", (f"{miss:.0f} s, limited by {s['trace_miss_limit']}, worst shortfall "
+                     f"{s['trace_miss_worst_shortfall_w'] / 1000:.1f} kW at t = {s['trace_miss_worst_time_s']:.0f} s")))
+    else:  # a speed limit: no power shortfall to rank the misses by
+        rows.append(("trace miss", (f"{miss:.0f} s, limited by {s['trace_miss_limit']}, first at "
+                     f"t = {s['trace_miss_worst_time_s']:.0f} s")))
     if "distance_lost_m" in s:
         rows.append(("followed trace", f"{s['distance_lost_m']:.1f} m and {s['time_lost_s']:.1f} s lost"))
     return rows

@@ -114,8 +114,15 @@ def load(path: str | Path) -> dict[str, Any]:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise BaselineError("no such baseline file", file=label, fix="record one with 'qsim baseline'") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BaselineError(f"cannot read the baseline ({type(exc).__name__})", file=label) from None
+    except UnicodeDecodeError:
+        raise BaselineError("not a qsim baseline (binary data, not JSON text)", file=label,
+                            fix="give a file written by 'qsim baseline -o'") from None
+    except IsADirectoryError:
+        raise BaselineError("a folder, not a baseline file", file=label,
+                            fix="give a file written by 'qsim baseline -o'") from None
+    except OSError as exc:
+        raise BaselineError(f"cannot read the baseline: {exc.strerror}", file=label,
+                            fix="check the file's permissions") from None
     try:
         doc = json.loads(text)
     except ValueError:

@@ -31,7 +31,7 @@ REQUIRED_COLUMNS = ("time_s", "dt_s", "speed_mps", "wheel_power_w", "trace_miss"
 
 # one colour per loss group, shared by the loss bars (qsim.reports.plot_losses) and the Sankey diagram (qsim.reports.sankey)
 GROUP_COLORS = {
-    "road": "#4c72b0", "driveline": "#dd8452", "machines": "#55a868", "engine": "#c44e52",
+    "road": "#4c72b0", "brakes": "#da8bc3", "driveline": "#dd8452", "machines": "#55a868", "engine": "#c44e52",
     "accessories": "#8172b3", "battery": "#937860", "stored": "#2a9d8f",
 }
 

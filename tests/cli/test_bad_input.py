@@ -178,7 +178,7 @@ def test_a_gear_the_gearbox_lacks_names_the_cycle_file(tmp_path):
     (["run", "compact_bev", "us06+"], "us06+", "empty part"),
     (["show", "{d}/absent.toml"], "{d}/absent.toml", "no such file"),
     (["run", "compact_bev", "udds", "-o", "{d}/out.txt"], "{d}/out.txt", "unknown output format"),
-    (["run", "compact_bev", "udds", "-o", "{d}/no/such/dir/out.csv"], "out.csv", "folder does not exist"),
+    (["run", "compact_bev", "udds", "-o", "/dev/null/out.csv"], "out.csv", "cannot create the output folder"),
 ])
 def test_missing_files_and_names(tmp_path, args, file_part, what):
     res = CliRunner().invoke(cli, [a.format(d=tmp_path) for a in args])

@@ -201,7 +201,7 @@ def test_exact_error_lines(tmp_path):
     bad = tmp_path / "trace.csv"
     bad.write_text("time_s,velocity\n0,0\n1,1\n")
     res = invoke("run", "compact_bev", str(bad))
-    assert res.stderr == f"Error: {bad}: no speed column (give exactly one of speed_mps, speed_kmh, speed_mph)\n"
+    assert res.stderr == f"Error: {bad}: no speed column (give exactly one of speed_mps, speed_kmh (or speed_kph), speed_mph)\n"
     res = invoke("run", "compact_bev", "udds", "--soc-init", "1.5")
     assert res.exit_code == 1
     assert res.stderr == "Error: soc_init must be in [0, 1] (got 1.5) (give SOC as a fraction)\n"

@@ -475,8 +475,11 @@ def test_written_cycle_is_atomic_and_read_by_qsim(tmp_path):
     np.testing.assert_allclose(cycle.grade, trip.grade, atol=1e-5)
     assert cycle.distance_m == pytest.approx(trip.distance_m[-1], rel=1e-6)
     np.testing.assert_allclose(cycle.extra["curvature_1pm"], trip.curvature_1pm, atol=1e-7)
-    with pytest.raises(QsimError, match="output folder does not exist"):
-        write_trip_csv(trip, tmp_path / "missing" / "trip.csv")
+    write_trip_csv(trip, tmp_path / "new" / "trip.csv")  # a missing folder is made
+    assert read_cycle_csv(tmp_path / "new" / "trip.csv").sha256 == cycle.sha256
+    (tmp_path / "plain").write_text("a file, not a folder")
+    with pytest.raises(QsimError, match="cannot create the output folder"):
+        write_trip_csv(trip, tmp_path / "plain" / "trip.csv")
 
 
 # --------------------------------------------------------------------------------------------

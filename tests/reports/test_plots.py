@@ -153,8 +153,11 @@ def test_cli_plot_errors(tmp_path, saved):
     good = str(saved["compact_bev"])
     line = error_line(invoke("plot", good, "--kind", "sped", "-o", str(tmp_path / "a.png")))
     assert "unknown plot kind 'sped'" in line and "did you mean 'speed'" in line
-    line = error_line(invoke("plot", good, "--kind", "speed", "-o", str(tmp_path / "no" / "such" / "a.png")))
-    assert "output folder does not exist" in line
+    r = invoke("plot", good, "--kind", "speed", "-o", str(tmp_path / "no" / "such" / "a.png"))
+    assert r.exit_code == 0 and (tmp_path / "no" / "such" / "a.png").is_file()  # the folder is made
+    (tmp_path / "plain").write_text("a file, not a folder")
+    line = error_line(invoke("plot", good, "--kind", "speed", "-o", str(tmp_path / "plain" / "a.png")))
+    assert "cannot create the output folder" in line
     line = error_line(invoke("plot", good, "--kind", "speed", "-o", str(tmp_path / "a.jpg")))
     assert "unknown image format" in line
     other = tmp_path / "other.parquet"

@@ -185,8 +185,9 @@ def test_report_of_a_result_whose_vehicle_file_is_gone(tmp_path):
 
 
 def test_cli_report_errors(tmp_path, saved):
-    assert "output folder does not exist" in error_line(
-        invoke("report", "compact_bev", "udds", "-o", str(tmp_path / "missing" / "r.html")))
+    (tmp_path / "plain").write_text("a file, not a folder")
+    assert "cannot create the output folder" in error_line(
+        invoke("report", "compact_bev", "udds", "-o", str(tmp_path / "plain" / "r.html")))
     assert "unknown report format" in error_line(invoke("report", "compact_bev", "udds", "-o", str(tmp_path / "r.pdf")))
     assert "missing VEHICLE and CYCLE" in error_line(invoke("report", "-o", str(tmp_path / "r.html")))
     assert "not both" in error_line(invoke("report", "compact_bev", "udds", "--from", str(saved["compact_bev"]),
