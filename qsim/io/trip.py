@@ -46,12 +46,14 @@ from numpy.typing import ArrayLike, NDArray
 from qsim.core.errors import QsimError
 from qsim.io.trip_signals import (
     F64,
+    SPHERE_NOTE,
     at_rest,
     distance_from_speed,
+    ellipsoidal,
     find_jumps,
+    geodesic_m,
     grade_from_elevation,
     half_width_samples,
-    haversine_m,
     heading_and_curvature,
     moving_average,
     speed_from_positions,
@@ -321,6 +323,8 @@ def build_trip(time_s: ArrayLike, *, lat_deg: ArrayLike | None = None, lon_deg: 
     idx, t0, n_invalid, duplicate_times, jump_times = _clean(t_all, channels, o)
     t = t_all[idx] - t0
     notes = _fill_missing(channels, t_all, idx)
+    if has_pos and not ellipsoidal():
+        notes.append(SPHERE_NOTE)
 
     # 5.–10. per valid segment
     gaps: list[Gap] = []
@@ -329,7 +333,7 @@ def build_trip(time_s: ArrayLike, *, lat_deg: ArrayLike | None = None, lon_deg: 
     for seg in split_segments(t, o.gap_s):
         if seg.start > 0:
             a, b = idx[seg.start - 1], idx[seg.start]
-            dist = (float(haversine_m(channels["lat"][a], channels["lon"][a], channels["lat"][b],
+            dist = (float(geodesic_m(channels["lat"][a], channels["lon"][a], channels["lat"][b],
                                       channels["lon"][b])) if has_pos else None)
             gaps.append(Gap(start_s=float(t[seg.start - 1]), end_s=float(t[seg.start]), point=int(b) + 1,
                             distance_m=dist))

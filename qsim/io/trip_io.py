@@ -161,6 +161,60 @@ def read_gpx(path: str | Path) -> tuple[Arrays, list[str]]:
     return data, notes
 
 
+def read_tcx(path: str | Path) -> tuple[Arrays, list[str]]:
+    """Track points of a Garmin Training Center (TCX) file: every ``<Trackpoint>`` of every lap, with
+    ``<Time>``, ``<Position>`` (``<LatitudeDegrees>``, ``<LongitudeDegrees>``) and ``<AltitudeMeters>``.
+
+    Returns the arrays of :func:`read_gpx`. A point without a position (a heart-rate-only sample, as
+    watches write) is dropped and counted in the notes.
+    """
+    path = Path(path)
+    label = str(path)
+    raw = _read_bytes(path)
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise TripError(f"not a valid TCX (XML) file: {exc}", file=label,
+                        fix="give a TCX activity exported by a GPS watch or app") from None
+    if _local(root.tag) != "TrainingCenterDatabase":
+        raise TripError(f"not a TCX document (root element <{_local(root.tag)}>)", file=label,
+                        fix="give a TCX file whose root element is <TrainingCenterDatabase>")
+    times, lats, lons, eles = [], [], [], []
+    n_no_position = 0
+    for point in (e for e in root.iter() if _local(e.tag) == "Trackpoint"):
+        fields = {_local(c.tag): c for c in point.iter()}
+        if "LatitudeDegrees" not in fields or "LongitudeDegrees" not in fields:
+            n_no_position += 1
+            continue
+        time_text = (fields["Time"].text or "").strip() if "Time" in fields else ""
+        try:
+            times.append(_epoch_s(time_text) if time_text else math.nan)
+        except ValueError:
+            raise TripError(f"track point {len(times) + n_no_position + 1}: <Time> {time_text!r} is not an ISO "
+                            "8601 time", file=label, fix="write times like 2024-05-01T10:00:00Z") from None
+        values = []
+        for name in ("LatitudeDegrees", "LongitudeDegrees", "AltitudeMeters"):
+            try:
+                values.append(float((fields[name].text or "").strip()) if name in fields else math.nan)
+            except ValueError:
+                values.append(math.nan)
+        lats.append(values[0])
+        lons.append(values[1])
+        eles.append(values[2])
+    if not lats:
+        raise TripError("no track points with a position (<Trackpoint> with <Position>)", file=label,
+                        fix="give a TCX activity recorded with GPS")
+    if all(math.isnan(x) for x in times):
+        raise TripError("the track points have no <Time>", file=label, fix="export the activity with time stamps")
+    data: Arrays = {"time_s": np.array(times), "lat_deg": np.array(lats), "lon_deg": np.array(lons)}
+    if not all(math.isnan(x) for x in eles):
+        data["elevation_m"] = np.array(eles)
+    notes = [f"TCX: {len(lats)} track points"]
+    if n_no_position:
+        notes.append(f"TCX: {n_no_position} track point(s) without a position dropped")
+    return data, notes
+
+
 # --------------------------------------------------------------------------------------------
 # CSV
 
@@ -303,20 +357,21 @@ def read_trip_csv(path: str | Path, columns: Mapping[str, str] | None = None) ->
 
 
 def import_trip(path: str | Path, columns: Mapping[str, str] | None = None, **options: float) -> Trip:
-    """Read a ``.gpx`` or ``.csv`` trip and clean it (``options`` are :class:`qsim.io.trip.TripOptions`)."""
+    """Read a ``.gpx``, ``.tcx`` or ``.csv`` trip and clean it (``options`` are :class:`qsim.io.trip.TripOptions`)."""
     path = Path(path)
     label = str(path)
     opts = TripOptions(**options)
     suffix = path.suffix.lower()
-    if suffix == ".gpx":
+    if suffix in (".gpx", ".tcx"):
         if columns:
-            raise TripError("--columns applies to CSV files only", file=label, fix="leave it out for GPX")
-        data, notes = read_gpx(path)
+            raise TripError("--columns applies to CSV files only", file=label,
+                            fix=f"leave it out for {suffix[1:].upper()}")
+        data, notes = read_gpx(path) if suffix == ".gpx" else read_tcx(path)
     elif suffix == ".csv":
         data, notes = read_trip_csv(path, columns)
     else:
         raise TripError(f"unknown trip format {suffix or '(no extension)'!r}", file=label,
-                        fix="give a .gpx or .csv file")
+                        fix="give a .gpx, .tcx or .csv file")
     try:
         trip = build_trip(data["time_s"], **{k: v for k, v in data.items() if k != "time_s"}, options=opts)
     except TripError as exc:

@@ -2,8 +2,9 @@
 grade, heading and curvature from GPS fixes, and the checks that find invalid fixes, jumps and gaps.
 
 Pure functions over numpy arrays; :func:`qsim.io.trip.build_trip` chains them (the order and the
-conventions are in :mod:`qsim.io.trip`). Distances are horizontal, on the sphere of radius
-:data:`EARTH_RADIUS_M`; ``heading_rad`` is counter-clockwise from east; ``grade`` is rise over run.
+conventions are in :mod:`qsim.io.trip`). Distances are horizontal, along WGS84 geodesics
+(:func:`geodesic_m`, pyproj; on the sphere of radius :data:`EARTH_RADIUS_M` where pyproj is not
+installed); ``heading_rad`` is counter-clockwise from east; ``grade`` is rise over run.
 """
 
 from __future__ import annotations
@@ -57,6 +58,64 @@ def bearing_rad(lat1_deg: ArrayLike, lon1_deg: ArrayLike, lat2_deg: ArrayLike,
 
 
 # --------------------------------------------------------------------------------------------
+# Geometry on the WGS84 ellipsoid (pyproj's geodesics, Karney 2013), the sphere where pyproj is missing
+
+
+def _geod():
+    """pyproj's WGS84 geodesic solver, or None without pyproj (the ``qsim-vehicle[geo]`` extra)."""
+    global _GEOD
+    if _GEOD is False:
+        try:
+            from pyproj import Geod
+        except ImportError:
+            _GEOD = None
+        else:
+            _GEOD = Geod(ellps="WGS84")
+    return _GEOD
+
+
+_GEOD: object = False  # (not looked up yet)
+
+SPHERE_NOTE = ("distances on a sphere (pyproj missing: pip install 'qsim-vehicle[geo]' for WGS84 geodesics, "
+               "which differ by up to ±0.5 %)")
+
+
+def ellipsoidal() -> bool:
+    """Whether :func:`geodesic_m` and :func:`course_rad` work on the WGS84 ellipsoid (pyproj installed)."""
+    return _geod() is not None
+
+
+def _inverse(lat1_deg, lon1_deg, lat2_deg, lon2_deg):
+    geod = _geod()
+    shape = np.broadcast_shapes(*(np.shape(a) for a in (lat1_deg, lon1_deg, lat2_deg, lon2_deg)))
+    args = [np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), shape)).ravel()
+            for a in (lon1_deg, lat1_deg, lon2_deg, lat2_deg)]
+    az12, az21, dist = geod.inv(*args)  # type: ignore[union-attr]
+    return (np.reshape(az12, shape), np.reshape(az21, shape), np.reshape(dist, shape))
+
+
+def geodesic_m(lat1_deg: ArrayLike, lon1_deg: ArrayLike, lat2_deg: ArrayLike, lon2_deg: ArrayLike) -> F64:
+    """Length of the WGS84 geodesic between two points (pyproj ``Geod.inv``, accurate to nanometres);
+    :func:`haversine_m` where pyproj is not installed."""
+    if _geod() is None:
+        return haversine_m(lat1_deg, lon1_deg, lat2_deg, lon2_deg)
+    return np.asarray(_inverse(lat1_deg, lon1_deg, lat2_deg, lon2_deg)[2], dtype=float)
+
+
+def course_rad(lat1_deg: ArrayLike, lon1_deg: ArrayLike, lat2_deg: ArrayLike, lon2_deg: ArrayLike,
+               at_end: bool = False) -> F64:
+    """Direction of the WGS84 geodesic from point 1 to point 2 as an ENU yaw (counter-clockwise from
+    east), at point 1 (or, ``at_end``, at point 2); :func:`bearing_rad` on the sphere without pyproj."""
+    if _geod() is None:
+        if at_end:
+            return bearing_rad(lat2_deg, lon2_deg, lat1_deg, lon1_deg) + math.pi
+        return bearing_rad(lat1_deg, lon1_deg, lat2_deg, lon2_deg)
+    az12, az21, _ = _inverse(lat1_deg, lon1_deg, lat2_deg, lon2_deg)
+    azimuth = np.radians(az21 + 180.0 if at_end else az12)  # clockwise from north
+    return np.asarray(np.pi / 2 - azimuth, dtype=float)
+
+
+# --------------------------------------------------------------------------------------------
 # Signals
 
 
@@ -90,7 +149,7 @@ def speed_from_positions(time_s: ArrayLike, lat_deg: ArrayLike, lon_deg: ArrayLi
     """
     t = np.asarray(time_s, dtype=float)
     lat, lon = np.asarray(lat_deg, dtype=float), np.asarray(lon_deg, dtype=float)
-    d = haversine_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
+    d = geodesic_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
     v = np.empty(t.size)
     v[0] = d[0] / (t[1] - t[0])
     v[-1] = d[-1] / (t[-1] - t[-2])
@@ -112,7 +171,7 @@ def at_rest(time_s: ArrayLike, lat_deg: ArrayLike, lon_deg: ArrayLike, min_speed
     k = np.arange(t.size)
     h = max(1, half_width)
     lo, hi = np.maximum(k - h, 0), np.minimum(k + h, t.size - 1)
-    return haversine_m(lat[lo], lon[lo], lat[hi], lon[hi]) < min_speed_mps * (t[hi] - t[lo])
+    return geodesic_m(lat[lo], lon[lo], lat[hi], lon[hi]) < min_speed_mps * (t[hi] - t[lo])
 
 
 def distance_from_speed(time_s: ArrayLike, speed_mps: ArrayLike) -> F64:
@@ -181,15 +240,15 @@ def heading_and_curvature(time_s: ArrayLike, lat_deg: ArrayLike, lon_deg: ArrayL
     k = np.arange(n - 1)
     h = np.minimum(half_width, np.minimum(k, n - 2 - k))
     lo, hi = k - h, k + 1 + h
-    chord = haversine_m(lat[lo], lon[lo], lat[hi], lon[hi])
+    chord = geodesic_m(lat[lo], lon[lo], lat[hi], lon[hi])
     moved = (chord >= min_speed_mps * (t[hi] - t[lo])) & (0.5 * (v[:-1] + v[1:]) >= min_speed_mps)
     if not np.any(moved):
         return np.zeros(n), np.zeros(n)
     idx = np.where(moved, k, 0)
     np.maximum.accumulate(idx, out=idx)
     idx[: int(np.argmax(moved))] = int(np.argmax(moved))
-    forward = bearing_rad(lat[lo], lon[lo], lat[hi], lon[hi])  # course at the chord's start
-    arrival = bearing_rad(lat[hi], lon[hi], lat[lo], lon[lo]) + math.pi  # course at its end
+    forward = course_rad(lat[lo], lon[lo], lat[hi], lon[hi])  # course at the chord's start
+    arrival = course_rad(lat[lo], lon[lo], lat[hi], lon[hi], at_end=True)  # course at its end
     middle = forward + 0.5 * (np.mod(arrival - forward + math.pi, 2 * math.pi) - math.pi)
     psi = np.unwrap(middle[idx])
     heading = np.empty(n)
@@ -236,7 +295,7 @@ def find_jumps(time_s: ArrayLike, lat_deg: ArrayLike, lon_deg: ArrayLike, max_sp
     n = t.size
     if n < 2:
         return np.zeros(n, dtype=bool)
-    ok = haversine_m(lat[:-1], lon[:-1], lat[1:], lon[1:]) <= max_speed_mps * np.diff(t)
+    ok = geodesic_m(lat[:-1], lon[:-1], lat[1:], lon[1:]) <= max_speed_mps * np.diff(t)
     # longest run of True in ok: segments a..b-1 → points a..b
     padded = np.concatenate(([False], ok, [False])).astype(np.int8)
     starts = np.flatnonzero(np.diff(padded) == 1)
@@ -255,7 +314,7 @@ def find_jumps(time_s: ArrayLike, lat_deg: ArrayLike, lon_deg: ArrayLike, max_sp
             if anchor == i - step and ok[min(i, anchor)]:  # plausible step from the last accepted fix
                 accept = True
             else:
-                d = float(haversine_m(lat[anchor], lon[anchor], lat[i], lon[i]))
+                d = float(geodesic_m(lat[anchor], lon[anchor], lat[i], lon[i]))
                 accept = d <= max_speed_mps * abs(t[i] - t[anchor])
             if accept:
                 keep[i] = True

@@ -31,6 +31,18 @@ LAT0, LON0 = 48.137, 11.575
 
 
 def to_geo(east_m, north_m, lat0=LAT0, lon0=LON0):
+    """Inverse azimuthal-equidistant projection: the point ``hypot(east, north)`` metres from (lat0, lon0)
+    along the WGS84 geodesic of that course (pyproj's direct problem, the ellipsoid qsim measures on)."""
+    from pyproj import Geod
+
+    east_m, north_m = np.asarray(east_m, float), np.asarray(north_m, float)
+    dist = np.hypot(east_m, north_m).ravel()
+    az = np.degrees(np.arctan2(east_m, north_m)).ravel()
+    lon, lat, _ = Geod(ellps="WGS84").fwd(np.full(dist.size, lon0), np.full(dist.size, lat0), az, dist)
+    return np.reshape(lat, east_m.shape), np.reshape(lon, east_m.shape)
+
+
+def to_geo_sphere(east_m, north_m, lat0=LAT0, lon0=LON0):
     """Inverse azimuthal-equidistant projection (spherical direct geodesic problem)."""
     east_m, north_m = np.asarray(east_m, float), np.asarray(north_m, float)
     delta = np.hypot(east_m, north_m) / EARTH_RADIUS_M
