@@ -142,6 +142,8 @@ def _with(options):
 @click.option("--zip", "combine", flag_value="zip", help="The i-th value of every key together.")
 @click.option("--sample", type=click.IntRange(1), metavar="N", help="N variants by Latin hypercube sampling.")
 @click.option("--seed", type=int, help="Seed of --sample (default 0).")
+@click.option("--design", type=click.Choice(["lhs", "sobol", "halton"]), default=None,
+              help="Design of --sample (scipy.stats.qmc): lhs (Latin hypercube, default), sobol, halton.")
 @click.option("--sweep-file", type=click.Path(dir_okay=False), help="Read the sweep from a TOML file "
               "(vehicle, cycles, combine, samples, seed, [set]); arguments and options given here override it.")
 @click.option("--output", "-o", type=click.Path(), help="Result dataset (a folder of Parquet parts).")
@@ -158,7 +160,7 @@ def _with(options):
               help="Print the best variants and sensitivities of a result dataset instead of running.")
 @_with(summary_options)
 @_errors
-def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers, scheduler, connect_timeout,
+def sweep(args, sets, combine, sample, seed, design, sweep_file, output, resume, workers, scheduler, connect_timeout,
           build_each, quiet, summary_path, objective, top, maximize, only_cycle, fmt):
     """Run VEHICLE over each CYCLE for every variant of the --set parameters.
 
@@ -189,7 +191,8 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
         _print_analysis(analyse(summary_path, objective, top, maximize, only_cycle), fmt)
         return
     conf = load_sweep_file(sweep_file) if sweep_file else {"vehicle": None, "cycles": (), "mode": "grid",
-                                                             "samples": None, "seed": 0, "set": []}
+                                                             "samples": None, "seed": 0, "design": "lhs",
+                                                             "set": []}
     vehicle = args[0] if args else conf["vehicle"]
     cycles = tuple(c for a in args[1:] for c in a.split(",") if c) or tuple(conf["cycles"])
     if not vehicle:
@@ -204,8 +207,10 @@ def sweep(args, sets, combine, sample, seed, sweep_file, output, resume, workers
         raise SweepError("--sample and --zip exclude each other", fix="choose one combination")
     mode = "sample" if sample is not None else combine or conf["mode"]
     samples = sample if sample is not None else conf["samples"] if mode == "sample" else None
+    if design is not None and mode != "sample":
+        raise SweepError("--design applies to --sample N", fix="add --sample N, or leave --design out")
     spec = SweepSpec(vehicle=vehicle, cycles=cycles, params=tuple(params.values()), mode=mode, samples=samples,
-                     seed=seed if seed is not None else conf["seed"])
+                     seed=seed if seed is not None else conf["seed"], design=design or conf["design"])
     from qsim.core.cycle import load_cycle
 
     duration = sum(load_cycle(c).duration_s for c in cycles) if cycles else 0.0

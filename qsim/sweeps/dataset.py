@@ -44,6 +44,7 @@ def fingerprint(spec: SweepSpec, vehicle: Vehicle, cycles: Sequence[Cycle]) -> d
         "mode": spec.mode,
         "samples": spec.samples,
         "seed": spec.seed if spec.mode == "sample" else None,
+        "design": spec.design if spec.mode == "sample" else None,
     }
 
 
@@ -130,7 +131,7 @@ def read_manifest(path: Path) -> dict[str, Any]:
 def _differs(old: dict[str, Any], new: dict[str, Any]) -> str:
     names = {"vehicle_sha256": "the vehicle file", "cycles": "the cycles", "params": "the --set parameters",
              "mode": "the combination", "samples": "the number of samples", "seed": "the seed",
-             "format_version": "the dataset format"}
+             "design": "the sampling design", "format_version": "the dataset format"}
     diff = [names.get(k, k) for k in names if old.get(k) != new.get(k)]
     return ", ".join(diff) or "its definition"
 

@@ -7,10 +7,12 @@ A sweep is one vehicle, one or more cycles and a set of TOML keys, each with a S
 * a distribution for sampling: ``normal(mu,sigma)`` (σ > 0) or ``uniform(a,b)`` (a < b).
 
 Combination: ``grid`` (Cartesian product, the first key varying slowest), ``zip`` (the i-th value of
-every key) or ``sample`` (``N`` variants by Latin hypercube sampling, seeded: each key's range of
-probability is cut into ``N`` equal strata, each stratum used once, in an independent random order
-per key; McKay, Beckman & Conover 1979, *Technometrics* 21(2)). Lists and ranges are sampled as
-discrete uniform distributions over their values.
+every key) or ``sample`` (``N`` variants of a seeded design from ``scipy.stats.qmc`` on the unit cube,
+mapped through each key's distribution). Designs (``--design``): ``lhs`` (Latin hypercube, the
+default: each key's range of probability cut into ``N`` equal strata, each used once; McKay, Beckman
+& Conover 1979), ``sobol`` (scrambled Sobol' sequence; its balance holds for ``N`` a power of 2, and
+other ``N`` take the sequence's first ``N`` points) and ``halton`` (scrambled Halton sequence). Lists
+and ranges are sampled as discrete uniform distributions over their values.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import numpy as np
 from qsim.core.errors import QsimError, did_you_mean
 
 MODES = ("grid", "zip", "sample")
+DESIGNS = ("lhs", "sobol", "halton")  # the sampling designs of mode "sample" (scipy.stats.qmc)
 MAX_VARIANTS = 10_000_000
 
 
@@ -195,8 +198,11 @@ class SweepSpec:
     mode: str = "grid"
     samples: int | None = None
     seed: int = 0
+    design: str = "lhs"
 
     def __post_init__(self) -> None:
+        if self.design not in DESIGNS:
+            raise SweepError(f"unknown sampling design {self.design!r}", fix=f"use one of {', '.join(DESIGNS)}")
         if self.mode not in MODES:
             raise SweepError(f"unknown combination {self.mode!r}", fix=f"use one of {', '.join(MODES)}")
         keys = [p.key for p in self.params]
@@ -236,7 +242,7 @@ class SweepSpec:
 
     def describe(self) -> dict[str, Any]:
         return {"vehicle": self.vehicle, "cycles": list(self.cycles), "mode": self.mode,
-                "samples": self.samples, "seed": self.seed,
+                "samples": self.samples, "seed": self.seed, "design": self.design if self.mode == "sample" else None,
                 "set": {p.key: (p.text or p.canonical()[2]) for p in self.params}}
 
 
@@ -256,10 +262,10 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
         return [v for v, _ in levels], codes.astype(np.int64)
     if spec.mode == "zip":  # the i-th value of every key, repeated values included
         return [v for v, _ in levels], np.array([i for _, i in levels], dtype=np.int64).T
-    rng = np.random.default_rng(spec.seed)
+    cube = sample_unit_cube(spec.design, n, k, spec.seed)
     values, cols = [], []
-    for p in spec.params:
-        u = (rng.permutation(n) + rng.random(n)) / n  # one point per stratum, in random order
+    for j, p in enumerate(spec.params):
+        u = cube[:, j]
         if p.kind == "normal":
             from scipy.special import ndtri
 
@@ -275,6 +281,18 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
     return values, np.stack(cols, axis=1).astype(np.int64)
 
 
+def sample_unit_cube(design: str, n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` points of ``design`` (:data:`DESIGNS`) in ``[0, 1)^d``, seeded (scipy.stats.qmc)."""
+    from scipy.stats import qmc
+
+    if design == "lhs":
+        return np.asarray(qmc.LatinHypercube(d=d, rng=seed).random(n))
+    if design == "halton":
+        return np.asarray(qmc.Halton(d=d, rng=seed).random(n))
+    m = max(0, math.ceil(math.log2(n)))  # Sobol': 2^m points, the first n of them
+    return np.asarray(qmc.Sobol(d=d, rng=seed).random_base2(m))[:n]
+
+
 def load_sweep_file(path: str | Path) -> dict[str, Any]:
     """Read a sweep TOML file (see docs/sweeps.md) into keyword arguments of :class:`SweepSpec`
     (``set`` as a list of :class:`Param`)."""
@@ -288,7 +306,7 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
         raise SweepError(f"cannot read the sweep file ({exc})", file=label) from None
     except tomllib.TOMLDecodeError as exc:
         raise SweepError(f"invalid TOML: {exc}", file=label, fix="fix the syntax") from None
-    known = ("vehicle", "cycles", "combine", "samples", "seed", "set")
+    known = ("vehicle", "cycles", "combine", "samples", "seed", "design", "set")
     for k in data:
         if k not in known:
             hint = did_you_mean(k, known)
@@ -298,7 +316,7 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
         cycles = [c.strip() for c in cycles.split(",") if c.strip()]
     out: dict[str, Any] = {"vehicle": data.get("vehicle"), "cycles": tuple(cycles),
                            "mode": data.get("combine", "grid"), "samples": data.get("samples"),
-                           "seed": int(data.get("seed", 0))}
+                           "seed": int(data.get("seed", 0)), "design": data.get("design", "lhs")}
     params = []
 
     def walk(prefix: str, node: dict) -> None:

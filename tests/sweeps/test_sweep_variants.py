@@ -417,3 +417,73 @@ def test_chunks_bound_the_memory(udds):
     small, large = peak(32), peak(320)
     assert large < 1.25 * small  # ten times the variants, about the same peak
     assert chunk_size(base, udds.time_s.size - 1) * (udds.time_s.size - 1) <= CHUNK_ELEMENTS
+
+
+# ----------------------------------------------------------------- sampling designs (scipy.stats.qmc)
+
+
+def _uniform_spec(design, n, seed=3):
+    from qsim.sweeps.spec import SweepSpec, parse_set
+
+    params = tuple(parse_set(s) for s in ("a.b=uniform(0,1)", "c.d=uniform(0,1)", "e.f=uniform(0,1)"))
+    return SweepSpec(vehicle="compact_bev", cycles=("udds",), params=params, mode="sample", samples=n, seed=seed,
+                     design=design)
+
+
+def _points(design, n, seed=3):
+    import numpy as np
+
+    from qsim.sweeps.spec import variant_table
+
+    values, codes = variant_table(_uniform_spec(design, n, seed))
+    return np.stack([np.asarray(v)[codes[:, j]] for j, v in enumerate(values)], axis=1)
+
+
+def test_designs_are_stratified_seeded_and_beat_random_points():
+    import numpy as np
+    import pytest
+    from scipy.stats import qmc
+
+    from qsim.sweeps.spec import SweepError
+
+    n = 64
+    for design in ("lhs", "sobol", "halton"):
+        x = _points(design, n)
+        assert x.shape == (n, 3) and ((x >= 0) & (x < 1)).all()
+        assert (x == _points(design, n)).all() and not (x == _points(design, n, seed=4)).all()
+        # one point in each 1/64 of every axis (Latin hypercube by construction; Sobol' and the
+        # base-2 axis of Halton as (0, m, s)-nets / van der Corput points of 2^6 points)
+        axes = range(3) if design != "halton" else range(1)
+        for j in axes:
+            assert sorted(np.floor(x[:, j] * n).astype(int)) == list(range(n)), (design, j)
+        # lower discrepancy than independent uniform points (the mean over 20 random sets)
+        rng = np.random.default_rng(0)
+        random_cd = np.mean([qmc.discrepancy(rng.random((n, 3))) for _ in range(20)])
+        assert qmc.discrepancy(x) < random_cd, design
+    with pytest.raises(SweepError, match="unknown sampling design"):
+        _uniform_spec("saltelli", 8)
+
+
+def test_cli_design_option(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from qsim.cli.app import cli
+
+    out = tmp_path / "s.parquet"
+    args = ["sweep", "compact_bev", "nycc", "--set", "chassis.mass_kg=uniform(1300,1700)", "-o", str(out), "--quiet"]
+    res = CliRunner().invoke(cli, [*args, "--design", "sobol"])
+    assert res.exit_code == 1 and "--design applies to --sample N" in res.stderr
+    res = CliRunner().invoke(cli, [*args, "--sample", "4", "--design", "sobol", "--workers", "1"])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(CliRunner().invoke(cli, ["sweep", "--summary", str(out), "--format", "json"]).stdout)
+    masses = sorted(b["chassis.mass_kg"] for b in rows["best"])
+    x = sorted(_sobol_masses())
+    assert masses == x
+
+
+def _sobol_masses():
+    from scipy.stats import qmc
+
+    return [1300 + 400 * float(u) for u in qmc.Sobol(d=1, rng=0).random_base2(2)[:, 0]]
