@@ -27,6 +27,7 @@ LAZY_COMMANDS = {
     "sweep": ("sweep", "sweep"), "table": ("sweep", "table"), "baseline": ("sweep", "baseline"),
     "check": ("sweep", "check"), "estimate": ("real", "estimate"), "circuit": ("real", "circuit"),
     "perf": ("real", "perf"), "powernet": ("real", "powernet"), "keys": ("keys", "keys"),
+    "coastdown": ("convert", "coastdown"),
 }
 
 

@@ -34,7 +34,30 @@ class Chassis(Strict):
 class RoadLoadPhysical(Strict):
     model: Literal["physical"] = Field(description="physical: road load from Cd, frontal area and rolling coefficient")
     drag_coefficient: Pos = Field(description="aerodynamic drag coefficient Cd")
-    frontal_area_m2: Pos = Field(description="frontal area A, m² (F_aero = ½ ρ Cd A v²)")
+    frontal_area_m2: Pos = Field(description="frontal area A, m² (F_aero = ½ ρ Cd A v²); or give width_m and "
+                                 "height_m")
+    width_m: Pos | None = Field(None, description="overall width (without mirrors), m: with height_m, the frontal "
+                                "area is frontal_fill_factor × width × height")
+    height_m: Pos | None = Field(None, description="overall height, m (see width_m)")
+    frontal_fill_factor: Annotated[float, Field(gt=0, le=1)] = Field(
+        0.81, description="share of width × height the silhouette fills (Hucho: ≈ 0.81–0.85 for cars)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _area_from_size(cls, data):
+        from qsim.io.conveniences import FRONTAL_FILL_FACTOR, frontal_area_m2
+
+        if not isinstance(data, dict) or ("width_m" not in data and "height_m" not in data):
+            return data
+        if "frontal_area_m2" in data:
+            raise ValueError("give frontal_area_m2 or width_m and height_m, not both")
+        w, h = data.get("width_m"), data.get("height_m")
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in (w, h)):
+            raise ValueError("width_m and height_m must both be given, > 0, for the frontal area")
+        fill = data.get("frontal_fill_factor", FRONTAL_FILL_FACTOR)
+        if not isinstance(fill, (int, float)) or isinstance(fill, bool) or not 0 < fill <= 1:
+            return data  # (the field's own check reports it)
+        return {**data, "frontal_area_m2": frontal_area_m2(float(w), float(h), float(fill))}
     rolling_coefficient: NonNeg = Field(description="rolling resistance coefficient Crr (F_roll = Crr m g cos θ)")
     rolling_coefficient_spm: NonNeg = Field(0.0, description="speed-proportional rolling coefficient, s/m")
     air_density_kgpm3: Pos = Field(1.2, description="air density ρ, kg/m³")
@@ -49,7 +72,22 @@ class RoadLoadCoastdown(Strict):
 
 
 class Wheel(Strict):
-    radius_m: Pos = Field(description="dynamic rolling radius, m")
+    radius_m: Pos = Field(description="dynamic rolling radius, m; or give tire")
+    tire: str | None = Field(None, description="tyre code such as \"215/50R17\": radius_m = 0.97 × the unloaded "
+                             "radius (rim/2 + width × aspect)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _radius_from_tire(cls, data):
+        from qsim.io.conveniences import tyre_radius_m
+
+        if not isinstance(data, dict) or data.get("tire") is None:
+            return data
+        if "radius_m" in data:
+            raise ValueError("give radius_m or tire, not both")
+        if not isinstance(data["tire"], str):
+            raise ValueError("tire must be a tyre code such as \"215/50R17\"")  # noqa: TRY004 (pydantic reports a ValueError)
+        return {**data, "radius_m": tyre_radius_m(data["tire"])}
     inertia_kgm2: NonNeg = Field(0.0, description="all wheels together, kg m^2")
     adhesion_coefficient: Annotated[float, Field(gt=0, le=2)] | None = Field(None, description="tyre–road friction coefficient μ for the adhesion limit; default: no limit")
 
