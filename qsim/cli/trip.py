@@ -94,6 +94,8 @@ def import_command(file: Path, output: Path, columns: str | None, smooth_s: floa
                               max_speed_mps=max_speed_mps, gap_s=gap_s)
         result = import_trip(file, columns=parse_column_map(columns), **asdict(options))
         write_trip_csv(result, output)
-    for line in summary_lines(result, options):
-        click.echo(line)
-    click.echo(f"wrote {output}")
+    from qsim.reports.render import console
+
+    out = console(highlight=False)  # (lines wrap at the terminal's width, at spaces)
+    for line in [*summary_lines(result, options), f"wrote {output}"]:
+        out.print(line, markup=False)

@@ -53,6 +53,8 @@ def _check(args: list[str], ok=(0,)) -> None:
     ["range", "lev_trike", "--max-laps", "3"],
     ["keys"],
     ["keys", "battery"],
+    ["circuit", "lev_trike", "hilly_circuit", "-s", "speed=5", "-s", "torque=12"],
+    ["coastdown", "135.715", "0.151246", "0.478778", "--mass-kg", "1757.67", "--frontal-area-m2", "2.39"],
 ], ids=lambda a: " ".join(a))
 def test_command_output_fits(args):
     _check(args, ok=(0, 3))
@@ -78,3 +80,10 @@ def test_check_failure_table_fits(tmp_path):
         e["totals"] = {k: v * 1.01234 + 1.0 for k, v in e["totals"].items()}
     base.write_text(json.dumps(doc))
     _check(["check", str(base)], ok=(4,))
+
+
+def test_trip_import_summary_fits(tmp_path):
+    rows = "".join(f"{t},{min(t, 60) * 0.3:.3f},1.5,x\n" for t in range(400))
+    src = tmp_path / "log.csv"
+    src.write_text("time_s,speed_mps,grade_pct,driver_name_of_the_test_vehicle_logged\n" + rows)
+    _check(["trip", "import", str(src), "-o", str(tmp_path / "out.csv")])

@@ -566,7 +566,8 @@ def test_cli_imports_and_summarises(tmp_path):
     src = tmp_path / "trip.csv"
     src.write_text("time_s,lat,lon,alt\n" + "\n".join(rows) + "\n")
     out = tmp_path / "cycle.csv"
-    result = CliRunner().invoke(trip_group, ["import", str(src), "-o", str(out), "--gap-s", "8"])
+    result = CliRunner().invoke(trip_group, ["import", str(src), "-o", str(out), "--gap-s", "8"],
+                                env={"COLUMNS": "200"})  # (one line per item; at 80 columns they wrap)
     assert result.exit_code == 0, result.output
     text = result.stdout
     assert "dropped 1 duplicate timestamp(s): t = 19 s" in text
