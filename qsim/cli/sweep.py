@@ -102,13 +102,16 @@ def _print_analysis(a: dict, fmt: str) -> None:
     if a["sensitivity"]:
         s = Table(title=f"sensitivity of {obj} (effect: range of the mean over each key's values)",
                   title_justify="left")
-        for c in ("key", "values", "effect", "spearman", "elasticity"):
-            s.add_column(c, justify="right" if c != "key" else "left", overflow="fold")
+        extra = [c for c in ("sobol_s1", "sobol_st", "morris_mu_star", "morris_sigma") if c in a["sensitivity"][0]]
+        for c in ("key", "values", "effect", "spearman", "elasticity", *extra):
+            s.add_column(c.replace("sobol_", "").replace("morris_", ""), justify="right" if c != "key" else "left")
         for r in a["sensitivity"]:
             s.add_row(r["key"], str(r["values"]), f"{r['effect']:.4g}",
                       "" if r["spearman"] is None else f"{r['spearman']:+.3f}",
-                      "" if r["elasticity"] is None else f"{r['elasticity']:+.3g}")
+                      "" if r["elasticity"] is None else f"{r['elasticity']:+.3g}", *[f"{r[c]:.3g}" for c in extra])
         console.print(s)
+        if a.get("global_sensitivity") and not a["global_sensitivity"].startswith(("sobol", "morris")):
+            console.print(f"no global indices: {a['global_sensitivity']}", markup=False)
     if a["n_failed"]:
         console.print(f"{a['n_failed']} variant(s) failed, e.g.: {a['errors'][0]}", style="yellow")
 
@@ -142,8 +145,10 @@ def _with(options):
 @click.option("--zip", "combine", flag_value="zip", help="The i-th value of every key together.")
 @click.option("--sample", type=click.IntRange(1), metavar="N", help="N variants by Latin hypercube sampling.")
 @click.option("--seed", type=int, help="Seed of --sample (default 0).")
-@click.option("--design", type=click.Choice(["lhs", "sobol", "halton"]), default=None,
-              help="Design of --sample (scipy.stats.qmc): lhs (Latin hypercube, default), sobol, halton.")
+@click.option("--design", type=click.Choice(["lhs", "sobol", "halton", "saltelli", "morris"]), default=None,
+              help="Design of --sample: lhs (Latin hypercube, default), sobol, halton (scipy.stats.qmc); saltelli "
+                   "(N·(keys+2) variants, Sobol' indices) or morris (N trajectories, N·(keys+1) variants) for "
+                   "global sensitivity with SALib (qsim-vehicle[salib]).")
 @click.option("--sweep-file", type=click.Path(dir_okay=False), help="Read the sweep from a TOML file "
               "(vehicle, cycles, combine, samples, seed, [set]); arguments and options given here override it.")
 @click.option("--output", "-o", type=click.Path(), help="Result dataset (a folder of Parquet parts).")

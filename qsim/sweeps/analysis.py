@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from qsim.core.errors import did_you_mean
+from qsim.sweeps import salib
 from qsim.sweeps.dataset import read_results
 from qsim.sweeps.spec import SweepError
 
@@ -38,7 +39,10 @@ def analyse(path: str | Path, objective: str | None = None, top: int = 10, maxim
     * ``effect``: range of the objective's mean over the key's values (numeric keys with more than
       12 values are cut into 5 quantile bins) — "how much this key moves the objective";
     * ``elasticity``: ``b·x̄/ȳ`` of a least-squares fit ``y = b₀ + Σ bₖ·xₖ`` over the numeric keys
-      (the relative change of the objective per relative change of the key, near the mean).
+      (the relative change of the objective per relative change of the key, near the mean);
+    * for a sweep sampled with ``--design saltelli`` or ``morris``: Sobol' or Morris indices
+      (:mod:`qsim.sweeps.salib`), which then order the list (``global_sensitivity`` names the index,
+      or says why there is none).
     """
     import pandas as pd
 
@@ -105,8 +109,17 @@ def analyse(path: str | Path, objective: str | None = None, top: int = 10, maxim
             rho = float(col.astype(float).rank().corr(joined["_y"].rank()))
         sens.append({"key": k, "values": int(col.nunique()), "spearman": rho,
                      "effect": float(means.max() - means.min()), "elasticity": elasticity.get(k)})
-    sens.sort(key=lambda s: -abs(s["effect"]))
-    return {"path": str(path), "objective": objective, "maximize": maximize, "cycles": cycles,
+    glob = salib.indices(manifest.get("sweep", {}), keys, score) if keys else None
+    note = None
+    if glob is not None and "note" in glob:
+        note = glob["note"]
+    elif glob is not None:
+        for entry in sens:
+            entry.update(glob[entry["key"]])
+    rank = "sobol_st" if glob and "note" not in glob and manifest["sweep"]["design"] == "saltelli" else (
+        "morris_mu_star" if glob and "note" not in glob else "effect")
+    sens.sort(key=lambda s: -abs(s[rank]))
+    return {"global_sensitivity": note or (rank if rank != "effect" else None),"path": str(path), "objective": objective, "maximize": maximize, "cycles": cycles,
             "n_variants": n_variants, "n_rows": len(df), "n_done": int(df["variant"].nunique()),
             "n_failed": int(failed["variant"].nunique()), "best": best, "sensitivity": sens,
             "errors": failed.drop_duplicates("error")["error"].head(5).tolist()}

@@ -11,7 +11,8 @@ every key) or ``sample`` (``N`` variants of a seeded design from ``scipy.stats.q
 mapped through each key's distribution). Designs (``--design``): ``lhs`` (Latin hypercube, the
 default: each key's range of probability cut into ``N`` equal strata, each used once; McKay, Beckman
 & Conover 1979), ``sobol`` (scrambled Sobol' sequence; its balance holds for ``N`` a power of 2, and
-other ``N`` take the sequence's first ``N`` points) and ``halton`` (scrambled Halton sequence). Lists
+other ``N`` take the sequence's first ``N`` points), ``halton`` (scrambled Halton sequence), and
+SALib's plans for global sensitivity (:mod:`qsim.sweeps.salib`): ``saltelli`` and ``morris``. Lists
 and ranges are sampled as discrete uniform distributions over their values.
 """
 
@@ -31,7 +32,8 @@ import numpy as np
 from qsim.core.errors import QsimError, did_you_mean
 
 MODES = ("grid", "zip", "sample")
-DESIGNS = ("lhs", "sobol", "halton")  # the sampling designs of mode "sample" (scipy.stats.qmc)
+DESIGNS = ("lhs", "sobol", "halton", "saltelli", "morris")  # designs of mode "sample" (scipy.stats.qmc, SALib)
+GLOBAL_DESIGNS = ("saltelli", "morris")  # SALib's plans for Sobol' indices and Morris screening (qsim.sweeps.salib)
 MAX_VARIANTS = 10_000_000
 
 
@@ -214,6 +216,9 @@ class SweepSpec:
         if self.mode == "sample":
             if self.samples is None or self.samples < 1:
                 raise SweepError("--sample needs a number of variants >= 1")
+            if self.design == "saltelli" and self.samples & (self.samples - 1):
+                raise SweepError(f"--design saltelli needs --sample N a power of 2 (got {self.samples})",
+                                 fix="e.g. --sample 256: N·(keys + 2) variants are run")
         elif self.samples is not None:
             raise SweepError("--sample N cannot be combined with --zip or --grid", fix="choose one combination")
         for p in self.params:
@@ -238,7 +243,9 @@ class SweepSpec:
             return math.prod(len(p.levels()[0]) for p in self.params)
         if self.mode == "zip":
             return len(self.params[0].values)
-        return int(self.samples)
+        k = len(self.params)
+        per = {"saltelli": k + 2, "morris": k + 1}.get(self.design, 1)  # SALib: N base samples, N trajectories
+        return int(self.samples) * per
 
     def describe(self) -> dict[str, Any]:
         return {"vehicle": self.vehicle, "cycles": list(self.cycles), "mode": self.mode,
@@ -262,7 +269,12 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
         return [v for v, _ in levels], codes.astype(np.int64)
     if spec.mode == "zip":  # the i-th value of every key, repeated values included
         return [v for v, _ in levels], np.array([i for _, i in levels], dtype=np.int64).T
-    cube = sample_unit_cube(spec.design, n, k, spec.seed)
+    cube = sample_unit_cube(spec.design, int(spec.samples or 0), k, spec.seed)
+    if spec.design == "morris":  # the grid levels 0, 1/3, 2/3, 1 → the middles of 4 equal strata
+        from qsim.sweeps.salib import MORRIS_LEVELS
+
+        cube = (cube * (MORRIS_LEVELS - 1) + 0.5) / MORRIS_LEVELS
+    n = cube.shape[0]
     values, cols = [], []
     for j, p in enumerate(spec.params):
         u = cube[:, j]
@@ -282,8 +294,15 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
 
 
 def sample_unit_cube(design: str, n: int, d: int, seed: int) -> np.ndarray:
-    """``n`` points of ``design`` (:data:`DESIGNS`) in ``[0, 1)^d``, seeded (scipy.stats.qmc)."""
+    """``n`` points of ``design`` (:data:`DESIGNS`) in ``[0, 1)^d``, seeded (scipy.stats.qmc); for
+    SALib's plans ``n`` is the base sample (saltelli: ``n·(d + 2)`` points, Sobol' indices of first
+    and total order) or the number of trajectories (morris: ``n·(d + 1)`` points on a 4-level grid)."""
     from scipy.stats import qmc
+
+    if design in GLOBAL_DESIGNS:
+        from qsim.sweeps.salib import plan
+
+        return plan(design, n, d, seed)
 
     if design == "lhs":
         return np.asarray(qmc.LatinHypercube(d=d, rng=seed).random(n))
