@@ -75,7 +75,7 @@ def trip() -> None:
               help="Longer steps between fixes split the trip [s].")
 def import_command(file: Path, output: Path, columns: str | None, smooth_s: float,
                    grade_window_m: float, max_grade: float, max_speed_mps: float, gap_s: float) -> None:
-    """Convert a recorded trip FILE (.gpx, .tcx or .csv) into a 1 Hz qsim cycle CSV.
+    """Convert a recorded trip FILE (.gpx, .tcx, .fit or .csv) into a 1 Hz qsim cycle CSV.
 
     Speed, distance, grade (from altitude) and heading/curvature come from the GPS fixes; a CSV
     with time_s and speed_mps or speed_kmh (a data logger's file) passes its speed through.

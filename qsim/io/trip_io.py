@@ -357,7 +357,7 @@ def read_trip_csv(path: str | Path, columns: Mapping[str, str] | None = None) ->
 
 
 def import_trip(path: str | Path, columns: Mapping[str, str] | None = None, **options: float) -> Trip:
-    """Read a ``.gpx``, ``.tcx`` or ``.csv`` trip and clean it (``options`` are :class:`qsim.io.trip.TripOptions`)."""
+    """Read a ``.gpx``, ``.tcx``, ``.fit`` or ``.csv`` trip and clean it (``options`` are :class:`qsim.io.trip.TripOptions`)."""
     path = Path(path)
     label = str(path)
     opts = TripOptions(**options)
@@ -367,11 +367,17 @@ def import_trip(path: str | Path, columns: Mapping[str, str] | None = None, **op
             raise TripError("--columns applies to CSV files only", file=label,
                             fix=f"leave it out for {suffix[1:].upper()}")
         data, notes = read_gpx(path) if suffix == ".gpx" else read_tcx(path)
+    elif suffix == ".fit":
+        if columns:
+            raise TripError("--columns applies to CSV files only", file=label, fix="leave it out for FIT")
+        from qsim.io.trip_fit import read_fit
+
+        data, notes = read_fit(path)
     elif suffix == ".csv":
         data, notes = read_trip_csv(path, columns)
     else:
         raise TripError(f"unknown trip format {suffix or '(no extension)'!r}", file=label,
-                        fix="give a .gpx, .tcx or .csv file")
+                        fix="give a .gpx, .tcx, .fit or .csv file")
     try:
         trip = build_trip(data["time_s"], **{k: v for k, v in data.items() if k != "time_s"}, options=opts)
     except TripError as exc:

@@ -109,3 +109,50 @@ def test_the_sphere_error_quoted_in_docs_trips():
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "trips.md").read_text(encoding="utf-8")
     assert "−0.45 % to +0.56 %" in doc
+
+
+def _write_fit(path, t, lat, lon, ele) -> None:
+    """A FIT activity written with fit-tool (a test dependency): file id, then one record per fix."""
+    import datetime
+
+    from fit_tool.fit_file_builder import FitFileBuilder
+    from fit_tool.profile.messages.file_id_message import FileIdMessage
+    from fit_tool.profile.messages.record_message import RecordMessage
+    from fit_tool.profile.profile_type import FileType, Manufacturer
+
+    t0 = round(datetime.datetime(2024, 5, 1, 10, tzinfo=datetime.UTC).timestamp() * 1000)
+    builder = FitFileBuilder(auto_define=True, min_string_size=50)
+    fid = FileIdMessage()
+    fid.type, fid.manufacturer, fid.product, fid.serial_number = FileType.ACTIVITY, Manufacturer.DEVELOPMENT.value, 0, 1
+    fid.time_created = t0
+    builder.add(fid)
+    indoor = RecordMessage()  # a record without a position (heart rate only)
+    indoor.timestamp = t0
+    builder.add(indoor)
+    for i in range(len(t)):
+        r = RecordMessage()
+        r.timestamp, r.position_lat, r.position_long, r.altitude = t0 + int(t[i] * 1000), lat[i], lon[i], ele[i]
+        builder.add(r)
+    builder.build().to_file(str(path))
+
+
+def test_fit_activity_reads_like_the_geodesic(tmp_path):
+    from qsim.io.trip_io import import_trip
+
+    n, speed = 301, 8.0
+    lon, lat, _ = GEOD.fwd(np.full(n, 7.0), np.full(n, 46.0), np.full(n, 120.0), speed * np.arange(n))
+    ele = 400.0 + 0.03 * speed * np.arange(n)
+    path = tmp_path / "ride.fit"
+    _write_fit(path, np.arange(n, dtype=float), lat, lon, ele)
+    trip = import_trip(path)
+    # FIT stores positions in semicircles (~9 mm): the length agrees to 1e-5 (2.4 m of 2.4 km → 2.4 cm)
+    assert trip.distance_m[-1] == pytest.approx(speed * (n - 1), rel=1e-5)
+    np.testing.assert_allclose(trip.grade[50:-50], 0.03, atol=2e-4)
+    assert "FIT: 301 records with a position" in trip.report.notes
+    assert "FIT: 1 record(s) without a position dropped" in trip.report.notes
+    bad = tmp_path / "bad.fit"
+    bad.write_bytes(b"\x0e\x10not a fit file at all")
+    from qsim.io.trip import TripError
+
+    with pytest.raises(TripError, match="not a valid FIT file"):
+        import_trip(bad)
