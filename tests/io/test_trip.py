@@ -520,7 +520,7 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
                        "</rte></gpx>"), "no track points"),
         "gpx without time": ("notime.gpx", ('<gpx><trk><trkseg><trkpt lat="48" lon="11"/><trkpt lat="48.1" '
                               'lon="11"/></trkseg></trk></gpx>'), "no <time>"),
-        "other format": ("trip.fit", "x", "unknown trip format"),
+        "other format": ("trip.kml", "x", "unknown trip format"),  # (.fit is read since issue 24)
     }
     out = {}
     for key, (name, content, message) in files.items():
