@@ -50,9 +50,9 @@ def test_large_sweeps_take_the_compiled_solver_when_numba_is_installed(monkeypat
 def test_numba_required_but_missing_is_a_clear_error(monkeypatch):
     monkeypatch.setenv("QSIM_KERNELS", "numba")
     monkeypatch.setattr(kernels, "_compiled", lambda name="rint": (None, "No module named 'numba'"))
-    with pytest.raises(OptionError, match=r"qsim\[fast\]"):
+    with pytest.raises(OptionError, match=r"qsim-vehicle\[fast\]"):
         kernels.rint_solver()
-    with pytest.raises(OptionError, match=r"qsim\[fast\]"):  # (the compiled gear choice: the same switch)
+    with pytest.raises(OptionError, match=r"qsim-vehicle\[fast\]"):  # (the compiled gear choice: the same switch)
         kernels.gear_chooser()
 
 
