@@ -461,7 +461,7 @@ def test_designs_are_stratified_seeded_and_beat_random_points():
         random_cd = np.mean([qmc.discrepancy(rng.random((n, 3))) for _ in range(20)])
         assert qmc.discrepancy(x) < random_cd, design
     with pytest.raises(SweepError, match="unknown sampling design"):
-        _uniform_spec("saltelli", 8)
+        _uniform_spec("latin", 8)
 
 
 def test_cli_design_option(tmp_path):
