@@ -126,7 +126,7 @@ def main(argv=None) -> int:
              (SCHEDULED, "fusion"), (AUTOMATIC, "fusion")]
     med = interleaved(pairs, args.cycle, args.repeats)
     print(f"One {args.cycle} run in-process: qsim with its array passes (the default) and compiled "
-          f"(QSIM_KERNELS=numba, needs qsim[fast]: the battery's SOC solver; the conventional car's min_fuel "
+          f"(QSIM_KERNELS=numba, needs qsim-vehicle[fast]: the battery's SOC solver; the conventional car's min_fuel "
           f"gear choice, qsim.kernels.gear), "
           f"{args.repeats} runs each, interleaved; FASTSim {peer_fastsim.fastsim_version()}, 15 runs before and "
           f"15 after; medians:")

@@ -331,7 +331,7 @@ def main(argv=None) -> int:
         print(f"qsim / FASTSim per core: {best / fs1['per_core']:,.0f}× (best sweep size), "
               f"{report['sizes'][sizes[0]]['sweep']['per_core'] / fs1['per_core']:,.1f}× at N = {sizes[0]}")
     else:
-        print("\nFASTSim not installed: peer comparison skipped (pip install 'qsim[bench]')")
+        print("\nFASTSim not installed: peer comparison skipped (pip install 'qsim-vehicle[bench]')")
     if a.json:
         Path(a.json).write_text(json.dumps(report, indent=1, default=str) + "\n")
     return 0

@@ -4,7 +4,7 @@ Run it on the login node (it submits the worker jobs with ``sbatch`` and hosts t
 port 8786), then point ``qsim sweep --scheduler tcp://<login node>:8786`` at it; see docs/sweeps.md,
 "On a SLURM cluster". Ctrl-C (or the end of the ``--hours``) cancels the jobs.
 
-    pip install 'qsim[cluster]'            # dask.distributed, fsspec, dask-jobqueue
+    pip install 'qsim-vehicle[cluster]'            # dask.distributed, fsspec, dask-jobqueue
     python examples/cluster/slurm_cluster.py --jobs 8 --cores 32 --queue compute --account myproject
 """
 

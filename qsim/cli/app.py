@@ -11,7 +11,7 @@ import sys
 
 import click
 
-from qsim._version import __version__
+from qsim._version import DIST_NAME, __version__
 from qsim.cli.common import error_lines, format_option, handle_sigterm, to_json
 from qsim.kernels import allocator
 from qsim.strategies.names import NAMES as STRATEGY_NAMES
@@ -27,6 +27,7 @@ LAZY_COMMANDS = {
     "sweep": ("sweep", "sweep"), "table": ("sweep", "table"), "baseline": ("sweep", "baseline"),
     "check": ("sweep", "check"), "estimate": ("real", "estimate"), "circuit": ("real", "circuit"),
     "perf": ("real", "perf"), "powernet": ("real", "powernet"), "import": ("imports", "import_group"),
+    "keys": ("keys", "keys"), "coastdown": ("convert", "coastdown"),
 }
 
 
@@ -52,7 +53,7 @@ class QsimGroup(click.Group):
 
 
 @click.group(cls=QsimGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(version=__version__, prog_name="qsim", message="%(prog)s %(version)s")
+@click.version_option(version=__version__, prog_name="qsim", message=f"%(prog)s %(version)s (distribution {DIST_NAME})")
 def cli() -> None:
     """qsim — where a vehicle's energy goes over a drive cycle.
 
@@ -62,7 +63,7 @@ def cli() -> None:
     Environment: QSIM_KERNELS picks the battery SOC solver (and with it how a series hybrid's
     thermostat and power follower run). auto (default): the array solver, except in sweeps of 4
     million variant-intervals or more (a series hybrid's: 0.5 million) when numba is installed
-    (pip install 'qsim[fast]'), which take the compiled one; numba or numpy: always that one.
+    (pip install 'qsim-vehicle[fast]'), which take the compiled one; numba or numpy: always that one.
     QSIM_MALLOC=system keeps glibc's default heap settings (qsim otherwise keeps freed array memory
     for reuse, see the README's Speed section).
 
@@ -80,15 +81,16 @@ def cli() -> None:
 @click.argument("vehicle")
 @click.argument("cycle")
 @format_option
-@click.option("--output", "-o", type=click.Path(dir_okay=False), help="Write the time series (.parquet or .csv).")
+@click.option("--output", "-o", type=click.Path(dir_okay=False),
+              help="Write the time series (.parquet, or a plain .csv with its provenance in FILE.json).")
 @click.option("--soc-init", type=float, help="Initial state of charge (fraction), overrides the vehicle's.")
 @click.option("--trace-miss", type=click.Choice(["flag", "follow"]), default="flag", show_default=True,
               help="flag: evaluate the prescribed trace and report misses; follow: evaluate the achievable trace.")
 @click.option("--strict", is_flag=True, help=f"Exit with code {EXIT_TRACE_MISS} if the vehicle misses the trace.")
-@click.option("--breakdown/--no-breakdown", default=True, show_default=True, help="Show the loss breakdown table.")
+@click.option("--breakdown/--no-breakdown", default=True, show_default=True, help="Show the loss breakdown tables (with --phases: per phase too).")
 @click.option("--phases", is_flag=True, help="Also report every total and loss line per phase (WLTC phases, FTP bags, …).")
 @click.option("--plot", "plot_file", type=click.Path(dir_okay=False),
-              help="Also draw plots (.png/.svg/.pdf, needs qsim[plot]); several kinds go to FILE_<kind>.png.")
+              help="Also draw plots (.png/.svg/.pdf, needs qsim-vehicle[plot]); several kinds go to FILE_<kind>.png.")
 @click.option("--plot-kind", default="all", show_default=True, metavar="KIND",
               help="speed, power, soc, engine_map, motor_map, generator_map, losses or all.")
 @click.option("--strategy", type=click.Choice(STRATEGY_NAMES),
@@ -149,9 +151,12 @@ def run(vehicle, cycle, fmt, output, soc_init, trace_miss, strict, breakdown, ph
         if phases:
             from qsim.cli.reg import print_phase_report
 
-            print_phase_report(report)
+            print_phase_report(report, breakdown=breakdown)
         if output:
-            click.echo(f"time series written to {output}")
+            from pathlib import Path
+
+            extra = f" (provenance and units: {Path(output).name}.json)" if output.lower().endswith(".csv") else ""
+            click.echo(f"time series written to {output}{extra}")
     if s["trace_miss_s"] > 0:
         click.echo(f"Warning: {s['vehicle']} misses the {s['cycle']} trace for {s['trace_miss_s']:.0f} s "
                    f"(limited by {s['trace_miss_limit']})", err=True)
@@ -175,8 +180,7 @@ def cycles(fmt):
     if fmt == "json":
         click.echo(to_json(rows))
         return
-    from rich.console import Console
-
+    from qsim.reports.render import console as Console
     from qsim.reports.render import list_table
 
     for r in rows:
@@ -210,8 +214,7 @@ def vehicles(fmt):
     if fmt == "json":
         click.echo(to_json(rows))
         return
-    from rich.console import Console
-
+    from qsim.reports.render import console as Console
     from qsim.reports.render import list_table
 
     Console().print(list_table(rows, [("name", "name", "{}"), ("powertrain", "powertrain", "{}"),
@@ -249,8 +252,9 @@ def show(vehicle, fmt):
     if fmt == "json":
         click.echo(to_json(doc))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     console = Console()
     t = Table(title=f"{veh.name} ({veh.powertrain}) — {veh.source}", title_justify="left", show_header=False)

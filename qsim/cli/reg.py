@@ -24,7 +24,7 @@ _charger_option = click.option("--charger-efficiency", type=float, default=None,
 
 
 def _console():
-    from rich.console import Console
+    from qsim.reports.render import console as Console
 
     return Console()
 
@@ -66,8 +66,8 @@ def phase_report(result) -> list[dict[str, Any]]:
     return phase_summaries(result)
 
 
-def print_phase_report(rows: list[dict[str, Any]], console=None) -> None:
-    """Two tables: totals per phase, and every loss line per phase (kWh), with the cycle total."""
+def print_phase_report(rows: list[dict[str, Any]], console=None, breakdown: bool = True) -> None:
+    """Two tables: totals per phase, and (``breakdown``) every loss line per phase (kWh), with the cycle total."""
     from rich.table import Table
 
     from qsim.core.audit import GROUPS
@@ -91,6 +91,8 @@ def print_phase_report(rows: list[dict[str, Any]], console=None) -> None:
         cells += [_kwh(r["regen_j"]), f"{r['trace_miss_s']:.0f}"]
         t.add_row(*cells)
     console.print(t)
+    if not breakdown:
+        return
     t2 = Table(title="Where the energy goes, per phase (kWh)", title_justify="left")
     t2.add_column("group / line")
     for n in names:
@@ -233,6 +235,6 @@ def label_command(vehicle, charger_efficiency, fmt):
                   _esc(f["unit"]), _esc(f["method"]))
     console.print(t)
     if doc["charger"]:
-        click.echo(f"charger: {doc['charger']}")
+        console.print(f"charger: {doc['charger']}", markup=False, highlight=False)
     for w in doc["warnings"]:
         click.echo(f"Warning: {w}", err=True)

@@ -83,8 +83,9 @@ def _print_analysis(a: dict, fmt: str) -> None:
     if fmt == "json":
         click.echo(to_json(a))
         return
-    from rich.console import Console
     from rich.table import Table
+
+    from qsim.reports.render import console as Console
 
     console = Console()
     obj = a["objective"]
@@ -101,13 +102,16 @@ def _print_analysis(a: dict, fmt: str) -> None:
     if a["sensitivity"]:
         s = Table(title=f"sensitivity of {obj} (effect: range of the mean over each key's values)",
                   title_justify="left")
-        for c in ("key", "values", "effect", "spearman", "elasticity"):
-            s.add_column(c, justify="right" if c != "key" else "left", overflow="fold")
+        extra = [c for c in ("sobol_s1", "sobol_st", "morris_mu_star", "morris_sigma") if c in a["sensitivity"][0]]
+        for c in ("key", "values", "effect", "spearman", "elasticity", *extra):
+            s.add_column(c.replace("sobol_", "").replace("morris_", ""), justify="right" if c != "key" else "left")
         for r in a["sensitivity"]:
             s.add_row(r["key"], str(r["values"]), f"{r['effect']:.4g}",
                       "" if r["spearman"] is None else f"{r['spearman']:+.3f}",
-                      "" if r["elasticity"] is None else f"{r['elasticity']:+.3g}")
+                      "" if r["elasticity"] is None else f"{r['elasticity']:+.3g}", *[f"{r[c]:.3g}" for c in extra])
         console.print(s)
+        if a.get("global_sensitivity") and not a["global_sensitivity"].startswith(("sobol", "morris")):
+            console.print(f"no global indices: {a['global_sensitivity']}", markup=False)
     if a["n_failed"]:
         console.print(f"{a['n_failed']} variant(s) failed, e.g.: {a['errors'][0]}", style="yellow")
 
@@ -140,10 +144,14 @@ def _with(options):
 @click.option("--grid", "combine", flag_value="grid", help="Every combination of the values (default).")
 @click.option("--zip", "combine", flag_value="zip", help="The i-th value of every key together.")
 @click.option("--sample", type=click.IntRange(1), metavar="N", help="N variants by Latin hypercube sampling "
-              "(or --sampler).")
-@click.option("--sampler", type=click.Choice(["lhs", "sobol", "halton"]), help="With --sample: lhs (Latin "
-              "hypercube, default), sobol or halton (scrambled low-discrepancy sequences, seeded).")
+              "(or --design).")
 @click.option("--seed", type=int, help="Seed of --sample (default 0).")
+@click.option("--design", "--sampler", "sampler", type=click.Choice(["lhs", "sobol", "halton", "saltelli", "morris"]),
+              default=None,
+              help="Design of --sample: lhs (Latin hypercube, default), sobol, halton (scipy.stats.qmc, seeded; "
+                   "sobol and halton made block by block); saltelli "
+                   "(N·(keys+2) variants, Sobol' indices) or morris (N trajectories, N·(keys+1) variants) for "
+                   "global sensitivity with SALib (qsim-vehicle[salib]).")
 @click.option("--sweep-file", type=click.Path(dir_okay=False), help="Read the sweep from a TOML file "
               "(vehicle, cycles, combine, samples, seed, [set]); arguments and options given here override it.")
 @click.option("--output", "-o", type=click.Path(), help="Result dataset (a folder of Parquet parts, partitioned "
@@ -154,7 +162,7 @@ def _with(options):
 @click.option("--resume", is_flag=True, help="Complete the dataset at -o: run only the variants it lacks.")
 @click.option("--workers", type=click.IntRange(1), help="Local worker processes (default: the core count).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on a Dask cluster (tcp://host:8786), or 'local' for "
-              "a dask.distributed LocalCluster (needs qsim[dask]).")
+              "a dask.distributed LocalCluster (needs qsim-vehicle[dask]).")
 @click.option("--part-size", type=click.IntRange(1), metavar="N", help="Variants per block (one task, one part "
               "file per cycle; default: a few blocks per worker, 64…4096).")
 @click.option("--connect-timeout", type=click.FloatRange(0.1), default=10.0, show_default=True,
@@ -197,7 +205,8 @@ def sweep(args, sets, combine, sample, sampler, seed, sweep_file, output, storag
         _print_analysis(analyse(summary_path, objective, top, maximize, only_cycle), fmt)
         return
     conf = load_sweep_file(sweep_file) if sweep_file else {"vehicle": None, "cycles": (), "mode": "grid",
-                                                             "samples": None, "seed": 0, "set": []}
+                                                             "samples": None, "seed": 0, "sampler": "lhs",
+                                                             "set": []}
     vehicle = args[0] if args else conf["vehicle"]
     cycles = tuple(c for a in args[1:] for c in a.split(",") if c) or tuple(conf["cycles"])
     if not vehicle:
@@ -212,6 +221,8 @@ def sweep(args, sets, combine, sample, sampler, seed, sweep_file, output, storag
         raise SweepError("--sample and --zip exclude each other", fix="choose one combination")
     mode = "sample" if sample is not None else combine or conf["mode"]
     samples = sample if sample is not None else conf["samples"] if mode == "sample" else None
+    if sampler is not None and mode != "sample":
+        raise SweepError("--design applies to --sample N", fix="add --sample N, or leave --design out")
     spec = SweepSpec(vehicle=vehicle, cycles=cycles, params=tuple(params.values()), mode=mode, samples=samples,
                      seed=seed if seed is not None else conf["seed"],
                      sampler=sampler or conf.get("sampler", "lhs"))
@@ -332,8 +343,9 @@ def check(baseline_file, rtol, atol, fmt, junit):
     if fmt == "json":
         click.echo(to_json(report.as_dict()))
     else:
-        from rich.console import Console
         from rich.table import Table
+
+        from qsim.reports.render import console as Console
 
         console = Console()
         bad = [e for e in report.entries if e.status != "ok"]

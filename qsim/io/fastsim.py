@@ -60,7 +60,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     try:
         import yaml
     except ImportError:
-        raise _fail(str(path), "reading FASTSim 3 files needs PyYAML", "pip install 'qsim[import]'") from None
+        raise _fail(str(path), "reading FASTSim 3 files needs PyYAML", "pip install 'qsim-vehicle[import]'") from None
     text, _ = read_text_file(path, VehicleError, "FASTSim 3 vehicle", "a FASTSim 3 vehicle YAML file")
     try:
         doc = yaml.safe_load(text)

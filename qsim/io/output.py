@@ -28,17 +28,29 @@ FORMATS = (".parquet", ".csv")
 
 def check_output_path(path: str | Path, suffixes: tuple[str, ...], what: str) -> Path:
     """``path`` as a Path, or a :class:`QsimError` unless it ends in one of ``suffixes`` (lower case,
-    with the dot) and its folder exists — checked before any work, so a bad ``-o`` fails fast."""
+    with the dot) and its folder exists or can be made (:func:`make_folder`) — checked before any work, so a
+    bad ``-o`` fails fast."""
     path = Path(path)
     if path.suffix.lower() not in suffixes:
         raise OptionError(f"unknown {what} format {path.suffix or '(none)'}", file=str(path),
                           fix=f"use a {', '.join(suffixes[:-1]) + ' or ' if len(suffixes) > 1 else ''}"
                               f"{suffixes[-1]} file name")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise QsimError("output folder does not exist", file=str(path), fix="create the folder first")
+    make_folder(path)
     regular_target(path)
     return path
+
+
+def make_folder(path: Path) -> Path:
+    """The folder of output ``path``, created with its parents if missing (``-o out/run.png`` works on a
+    fresh checkout), or a :class:`QsimError` where it cannot be."""
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise QsimError(f"cannot create the output folder {folder}: {exc.strerror}", file=str(path),
+                            fix="choose an output path in a writable folder") from None
+    return folder
 
 
 def regular_target(path: str | Path) -> Path:
@@ -76,9 +88,7 @@ def atomic_write(path: str | Path, write, mode: str = "wb") -> None:
     """
     label = str(path)
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise QsimError("output folder does not exist", file=label, fix="create the folder first")
+    make_folder(path)
     path = regular_target(path)  # (refuses a FIFO, socket or device; a symlink's file is replaced)
     folder = path.parent if str(path.parent) else Path(".")
     try:
@@ -139,9 +149,7 @@ def write_timeseries(result, path: str | Path) -> Path:
     else:
         meta = metadata(result)
 
-        def write_csv(fh) -> None:
-            fh.write(f"# qsim {meta['qsim_version']}: vehicle {meta['vehicle']} ({meta['vehicle_sha256'][:12]}), "
-                     f"cycle {meta['cycle']} ({meta['cycle_sha256'][:12]})\n")
+        def write_csv(fh) -> None:  # plain: header row, then numbers (pd.read_csv reads it as it is)
             w = csv.writer(fh)
             names = list(cols)
             w.writerow(names)
@@ -151,7 +159,18 @@ def write_timeseries(result, path: str | Path) -> Path:
                             (int(x) if isinstance(x, (bool, np.bool_)) else x) for x in row])
 
         atomic_write(path, write_csv, mode="w")
+        sidecar = sidecar_path(path)
+        doc = {k: json.loads(v) if k.endswith("_json") else v for k, v in meta.items()}
+        text = json.dumps({k.removesuffix("_json"): v for k, v in doc.items()}, indent=2)
+        atomic_write(sidecar, lambda fh: fh.write(text + "\n"), mode="w")
     return path
+
+
+def sidecar_path(csv_path: str | Path) -> Path:
+    """Where a CSV time series' provenance goes: ``run.csv`` -> ``run.csv.json`` (qsim version, vehicle and
+    cycle with their SHA-256, the run's summary, every column's unit). The CSV itself stays plain."""
+    p = Path(csv_path)
+    return p.with_name(p.name + ".json")
 
 
 def read_result_parquet(path: str | Path) -> tuple[Any, dict[str, Any]]:

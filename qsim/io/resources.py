@@ -61,10 +61,15 @@ def locate(name_or_path: str | Path, kind: str, base_dir: Path | str | None = No
     if base_dir is not None and not os.path.isabs(p):
         candidates.insert(0, os.path.join(base_dir, p))
     bundled = "/" not in text and "\\" not in text
+    nb = 0  # bundled candidates, last in the list
     if bundled:
         candidates.append(os.path.join(_data_dir_str(kind), text + KINDS[kind]))
+        nb = 1
+        if text != text.lower():  # bundled names match whatever the case (UDDS, WLTC_class3b)
+            candidates.append(os.path.join(_data_dir_str(kind), text.lower() + KINDS[kind]))
+            nb = 2
     if _OVERLAY:  # a sweep worker: the files the sweep's client resolved, shipped with its plan
-        for c in [*(str(Path(c)) for c in candidates[:len(candidates) - bundled]),
+        for c in [*(str(Path(c)) for c in candidates[:len(candidates) - nb]),
                   *([f"{kind}:{text}"] if bundled else [])]:
             here = _OVERLAY.get(c)
             if here is not None:

@@ -49,7 +49,7 @@ class ShiftMap(Strict):
 
 
 class Gearbox(Strict):
-    model: Literal["constant", "map", "cvt"] = "constant"
+    model: Literal["constant", "map", "cvt"] = Field("constant", description="constant: efficiencies; map: a torque-loss map; cvt: a continuously variable ratio")
     ratios: list[Ratio] | None = Field(None, min_length=1, max_length=32, description="the gears' ratios (not for model = 'cvt')")
     ratio_min: Pos | None = Field(None, description="cvt: the lowest ratio (overdrive)")
     ratio_max: Pos | None = Field(None, description="cvt: the highest ratio (launch)")
@@ -57,11 +57,11 @@ class Gearbox(Strict):
     efficiency_map: str | None = Field(None, description="cvt: efficiency over ratio x input torque: ratio,torque_nm,efficiency")
     schedule_speeds_mps: list[NonNeg] | None = Field(None, description="cvt, shift = 'schedule': vehicle speeds …")
     schedule_engine_speeds_radps: list[Pos] | None = Field(None, description="… and the engine speeds the ratio holds there")
-    efficiency: Eff | list[Eff] = 1.0
-    loss_map: str | None = None
-    spin_loss_w: NonNeg = 0.0
+    efficiency: Eff | list[Eff] = Field(1.0, description="one efficiency, or one per gear")
+    loss_map: str | None = Field(None, description="torque-loss map (model = 'map'): speed_radps,torque_nm,loss_torque_nm")
+    spin_loss_w: NonNeg = Field(0.0, description="speed-independent spin loss while turning, W")
     inertia_kgm2: NonNeg = Field(0.0, description="at the gearbox input, kg m^2")
-    shift: Literal["min_fuel", "schedule", "cycle", "shift_map"] = "min_fuel"
+    shift: Literal["min_fuel", "schedule", "cycle", "shift_map"] = Field("min_fuel", description="gear choice: min_fuel (lowest fuel per interval), schedule (upshift speeds), cycle (the cycle's gear column) or shift_map (an automatic's lines with hysteresis)")
     upshift_speeds_mps: list[Pos] | None = Field(None, description="schedule: vehicle speeds of the upshifts 1→2, 2→3, …")
     shift_map: ShiftMap | None = Field(None, description="shift = 'shift_map': the lines with hysteresis")
     pump_loss_w: NonNeg = Field(0.0, description="automatic: hydraulic pump power c0 + c1·ω + c2·ω² at engine speed ω: c0, W")

@@ -1,4 +1,4 @@
-"""Compiled shift state machine of an automatic gearbox (optional: needs ``numba``, ``qsim[fast]``).
+"""Compiled shift state machine of an automatic gearbox (optional: needs ``numba``, ``qsim-vehicle[fast]``).
 
 The source is :func:`qsim.stages.shift_map.sequence`, the function the array path runs on Python
 lists: compiled here as it is (numba's ``njit`` of the same function object's code), so the two

@@ -114,8 +114,9 @@ def load(path: str | Path) -> dict[str, Any]:
         raise BaselineError("no such baseline file", file=label, fix="record one with 'qsim baseline'")
     try:
         text = read_input_bytes(path, BaselineError).decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise BaselineError(f"cannot read the baseline ({type(exc).__name__})", file=label) from None
+    except UnicodeDecodeError:
+        raise BaselineError("not a qsim baseline (binary data, not JSON text)", file=label,
+                            fix="give a file written by 'qsim baseline -o'") from None
     try:
         doc = json.loads(text, parse_constant=_no_constant)
     except _NonFinite as exc:

@@ -25,8 +25,6 @@ from typing import Any
 
 import numpy as np
 
-SAMPLERS = ("lhs", "sobol", "halton")
-
 
 @dataclass(frozen=True)
 class Design:
@@ -132,16 +130,6 @@ class Design:
             values.append([float(v) for v in x])
             cols.append(np.arange(m, dtype=np.int64))
         return values, np.stack(cols, axis=1).astype(np.int64) if cols else np.zeros((m, 0), dtype=np.int64)
-
-
-def latin_hypercube(n: int, k: int, seed: int) -> np.ndarray:
-    """``(n, k)`` probabilities: each key's range cut into ``n`` strata, each used once, in an
-    independent random order per key, one uniform point in each (McKay et al. 1979)."""
-    rng = np.random.default_rng(seed)
-    out = np.empty((n, k))
-    for j in range(k):  # (the order the variant table drew them in before: a key's permutation, then its points)
-        out[:, j] = (rng.permutation(n) + rng.random(n)) / n
-    return out
 
 
 def grid_size(sizes: tuple[int, ...]) -> int:

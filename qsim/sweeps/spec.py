@@ -7,10 +7,13 @@ A sweep is one vehicle, one or more cycles and a set of TOML keys, each with a S
 * a distribution for sampling: ``normal(mu,sigma)`` (σ > 0) or ``uniform(a,b)`` (a < b).
 
 Combination: ``grid`` (Cartesian product, the first key varying slowest), ``zip`` (the i-th value of
-every key) or ``sample`` (``N`` variants by Latin hypercube sampling, seeded: each key's range of
-probability is cut into ``N`` equal strata, each stratum used once, in an independent random order
-per key; McKay, Beckman & Conover 1979, *Technometrics* 21(2)). Lists and ranges are sampled as
-discrete uniform distributions over their values.
+every key) or ``sample`` (``N`` variants of a seeded design from ``scipy.stats.qmc`` on the unit cube,
+mapped through each key's distribution). Designs (``--design``): ``lhs`` (Latin hypercube, the
+default: each key's range of probability cut into ``N`` equal strata, each used once; McKay, Beckman
+& Conover 1979), ``sobol`` (scrambled Sobol' sequence; its balance holds for ``N`` a power of 2, and
+other ``N`` take the sequence's first ``N`` points), ``halton`` (scrambled Halton sequence), and
+SALib's plans for global sensitivity (:mod:`qsim.sweeps.salib`): ``saltelli`` and ``morris``. Lists
+and ranges are sampled as discrete uniform distributions over their values.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from qsim.core.errors import QsimError, did_you_mean, read_text_file
-from qsim.sweeps.design import SAMPLERS, Design, latin_hypercube
+from qsim.sweeps.design import Design
 
 MODES = ("grid", "zip", "sample")
 #: The most values one key's list or range may hold (the values are a list in memory; the number of
@@ -35,6 +38,10 @@ MODES = ("grid", "zip", "sample")
 MAX_VALUES = 10_000_000
 #: a sample's size: variant indices stay exact integers in the float64 columns (no other cap)
 MAX_SAMPLES = 2 ** 53
+#: designs of mode "sample": lhs, sobol, halton (scipy.stats.qmc; sobol and halton made block by block), and
+#: SALib's plans for Sobol' indices and Morris screening (qsim.sweeps.salib), joint designs like lhs
+DESIGNS = ("lhs", "sobol", "halton", "saltelli", "morris")
+GLOBAL_DESIGNS = ("saltelli", "morris")
 
 
 class SweepError(QsimError):
@@ -204,17 +211,17 @@ class SweepSpec:
     mode: str = "grid"
     samples: int | None = None
     seed: int = 0
-    sampler: str = "lhs"  # with mode "sample": "lhs" (Latin hypercube), "sobol" or "halton"
+    sampler: str = "lhs"  # with mode "sample": one of DESIGNS (the CLI's --design, also --sampler)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise SweepError(f"unknown combination {self.mode!r}", fix=f"use one of {', '.join(MODES)}")
-        if self.sampler not in SAMPLERS:
-            hint = did_you_mean(self.sampler, SAMPLERS)
-            raise SweepError(f"unknown sampler {self.sampler!r}",
-                             fix=(hint + " " if hint else "") + f"use one of {', '.join(SAMPLERS)}")
+        if self.sampler not in DESIGNS:
+            hint = did_you_mean(self.sampler, DESIGNS)
+            raise SweepError(f"unknown sampling design {self.sampler!r}",
+                             fix=(hint + " " if hint else "") + f"use one of {', '.join(DESIGNS)}")
         if self.sampler != "lhs" and self.mode != "sample":
-            raise SweepError(f"--sampler {self.sampler} needs --sample N", fix="add --sample 1024")
+            raise SweepError(f"--design {self.sampler} needs --sample N", fix="add --sample 1024")
         keys = [p.key for p in self.params]
         dup = next((k for k in keys if keys.count(k) > 1), None)
         if dup:
@@ -230,6 +237,9 @@ class SweepSpec:
         if self.mode == "sample":
             if self.samples is None or self.samples < 1:
                 raise SweepError("--sample needs a number of variants >= 1")
+            if self.sampler == "saltelli" and self.samples & (self.samples - 1):
+                raise SweepError(f"--design saltelli needs --sample N a power of 2 (got {self.samples})",
+                                 fix="e.g. --sample 256: N·(keys + 2) variants are run")
         elif self.samples is not None:
             raise SweepError("--sample N cannot be combined with --zip or --grid", fix="choose one combination")
         for p in self.params:
@@ -254,7 +264,9 @@ class SweepSpec:
             return math.prod(len(p.levels()[0]) for p in self.params)
         if self.mode == "zip":
             return len(self.params[0].values)
-        return int(self.samples)
+        k = len(self.params)
+        per = {"saltelli": k + 2, "morris": k + 1}.get(self.sampler, 1)  # SALib: N base samples, N trajectories
+        return int(self.samples) * per
 
     def describe(self) -> dict[str, Any]:
         return {"vehicle": self.vehicle, "cycles": list(self.cycles), "mode": self.mode,
@@ -275,9 +287,13 @@ def make_design(spec: SweepSpec) -> Design:
         return Design("zip", n, keys, tuple(tuple(v) for v, _ in levels), (None,) * len(keys), columns=cols)
     values = tuple(() if p.is_distribution else tuple(p.levels()[0]) for p in spec.params)
     dists = tuple((p.kind, p.args) if p.is_distribution else None for p in spec.params)
-    if spec.sampler == "lhs":
-        return Design("lhs", n, keys, values, dists, seed=spec.seed,
-                      columns=latin_hypercube(n, len(keys), spec.seed))
+    if spec.sampler in ("lhs", *GLOBAL_DESIGNS):  # joint designs: made once here, their rows travel per block
+        cube = sample_unit_cube(spec.sampler, int(spec.samples or 0), len(keys), spec.seed)
+        if spec.sampler == "morris":  # the grid levels 0, 1/3, 2/3, 1 → the middles of 4 equal strata
+            from qsim.sweeps.salib import MORRIS_LEVELS
+
+            cube = (cube * (MORRIS_LEVELS - 1) + 0.5) / MORRIS_LEVELS
+        return Design("lhs", cube.shape[0], keys, values, dists, seed=spec.seed, columns=cube)
     return Design(spec.sampler, n, keys, values, dists, seed=spec.seed)
 
 
@@ -288,6 +304,25 @@ def variant_table(spec: SweepSpec) -> tuple[list[list[Any]], np.ndarray]:
     if not spec.params:
         return [], np.zeros((1, 0), dtype=np.int64)
     return design.block(0, design.n)
+
+
+def sample_unit_cube(design: str, n: int, d: int, seed: int) -> np.ndarray:
+    """``n`` points of ``design`` (:data:`DESIGNS`) in ``[0, 1)^d``, seeded (scipy.stats.qmc); for
+    SALib's plans ``n`` is the base sample (saltelli: ``n·(d + 2)`` points, Sobol' indices of first
+    and total order) or the number of trajectories (morris: ``n·(d + 1)`` points on a 4-level grid)."""
+    from scipy.stats import qmc
+
+    if design in GLOBAL_DESIGNS:
+        from qsim.sweeps.salib import plan
+
+        return plan(design, n, d, seed)
+
+    if design == "lhs":
+        return np.asarray(qmc.LatinHypercube(d=d, rng=seed).random(n))
+    if design == "halton":
+        return np.asarray(qmc.Halton(d=d, rng=seed).random(n))
+    m = max(0, math.ceil(math.log2(n)))  # Sobol': 2^m points, the first n of them
+    return np.asarray(qmc.Sobol(d=d, rng=seed).random_base2(m))[:n]
 
 
 def load_sweep_file(path: str | Path) -> dict[str, Any]:
@@ -306,14 +341,14 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
         raise SweepError("values nested too deeply", file=label, fix="see docs/sweeps.md for the format") from None
     for k, kinds, what in (("vehicle", (str,), "a string"), ("combine", (str,), "a string"),
                            ("cycles", (str, list), "a list of cycle names"), ("samples", (int,), "an integer"),
-                           ("seed", (int,), "an integer"), ("sampler", (str,), "a string"),
+                           ("seed", (int,), "an integer"), ("sampler", (str,), "a string"), ("design", (str,), "a string"),
                            ("set", (dict,), "a table")):
         v = data.get(k)
         if v is not None and (isinstance(v, bool) or not isinstance(v, kinds)):
             raise SweepError(f"{k} must be {what} (got {v!r})"[:300], file=label, fix="see docs/sweeps.md")
     if isinstance(data.get("cycles"), list) and not all(isinstance(c, str) for c in data["cycles"]):
         raise SweepError("cycles must be a list of cycle names", file=label, fix="e.g. cycles = [\"udds\", \"hwfet\"]")
-    known = ("vehicle", "cycles", "combine", "samples", "seed", "sampler", "set")
+    known = ("vehicle", "cycles", "combine", "samples", "seed", "sampler", "design", "set")
     for k in data:
         if k not in known:
             hint = did_you_mean(k, known)
@@ -323,7 +358,8 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
         cycles = [c.strip() for c in cycles.split(",") if c.strip()]
     out: dict[str, Any] = {"vehicle": data.get("vehicle"), "cycles": tuple(cycles),
                            "mode": data.get("combine", "grid"), "samples": data.get("samples"),
-                           "seed": int(data.get("seed", 0)), "sampler": str(data.get("sampler", "lhs"))}
+                           "seed": int(data.get("seed", 0)),
+                           "sampler": str(data.get("sampler", data.get("design", "lhs")))}  # ("design": issue 24's name)
     params = []
 
     def walk(prefix: str, node: dict) -> None:

@@ -57,7 +57,7 @@ class Location:
                 import fsspec
             except ImportError:
                 raise StorageError("an output URL needs fsspec, which is not installed", file=self.url,
-                                   fix="pip install 'qsim[dask]' (and the filesystem's package, e.g. s3fs)") from None
+                                   fix="pip install 'qsim-vehicle[dask]' (and the filesystem's package, e.g. s3fs)") from None
             try:
                 fs, root = fsspec.core.url_to_fs(self.url, **self.options)
             except ImportError:

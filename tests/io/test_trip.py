@@ -31,6 +31,18 @@ LAT0, LON0 = 48.137, 11.575
 
 
 def to_geo(east_m, north_m, lat0=LAT0, lon0=LON0):
+    """Inverse azimuthal-equidistant projection: the point ``hypot(east, north)`` metres from (lat0, lon0)
+    along the WGS84 geodesic of that course (pyproj's direct problem, the ellipsoid qsim measures on)."""
+    from pyproj import Geod
+
+    east_m, north_m = np.asarray(east_m, float), np.asarray(north_m, float)
+    dist = np.hypot(east_m, north_m).ravel()
+    az = np.degrees(np.arctan2(east_m, north_m)).ravel()
+    lon, lat, _ = Geod(ellps="WGS84").fwd(np.full(dist.size, lon0), np.full(dist.size, lat0), az, dist)
+    return np.reshape(lat, east_m.shape), np.reshape(lon, east_m.shape)
+
+
+def to_geo_sphere(east_m, north_m, lat0=LAT0, lon0=LON0):
     """Inverse azimuthal-equidistant projection (spherical direct geodesic problem)."""
     east_m, north_m = np.asarray(east_m, float), np.asarray(north_m, float)
     delta = np.hypot(east_m, north_m) / EARTH_RADIUS_M
@@ -475,8 +487,11 @@ def test_written_cycle_is_atomic_and_read_by_qsim(tmp_path):
     np.testing.assert_allclose(cycle.grade, trip.grade, atol=1e-5)
     assert cycle.distance_m == pytest.approx(trip.distance_m[-1], rel=1e-6)
     np.testing.assert_allclose(cycle.extra["curvature_1pm"], trip.curvature_1pm, atol=1e-7)
-    with pytest.raises(QsimError, match="output folder does not exist"):
-        write_trip_csv(trip, tmp_path / "missing" / "trip.csv")
+    write_trip_csv(trip, tmp_path / "new" / "trip.csv")  # a missing folder is made
+    assert read_cycle_csv(tmp_path / "new" / "trip.csv").sha256 == cycle.sha256
+    (tmp_path / "plain").write_text("a file, not a folder")
+    with pytest.raises(QsimError, match="cannot create the output folder"):
+        write_trip_csv(trip, tmp_path / "plain" / "trip.csv")
 
 
 # --------------------------------------------------------------------------------------------
@@ -505,7 +520,7 @@ def _bad_files(tmp: Path) -> dict[str, tuple[Path, str]]:
                        "</rte></gpx>"), "no track points"),
         "gpx without time": ("notime.gpx", ('<gpx><trk><trkseg><trkpt lat="48" lon="11"/><trkpt lat="48.1" '
                               'lon="11"/></trkseg></trk></gpx>'), "no <time>"),
-        "other format": ("trip.fit", "x", "unknown trip format"),
+        "other format": ("trip.kml", "x", "unknown trip format"),  # (.fit is read since issue 24)
     }
     out = {}
     for key, (name, content, message) in files.items():
@@ -551,7 +566,8 @@ def test_cli_imports_and_summarises(tmp_path):
     src = tmp_path / "trip.csv"
     src.write_text("time_s,lat,lon,alt\n" + "\n".join(rows) + "\n")
     out = tmp_path / "cycle.csv"
-    result = CliRunner().invoke(trip_group, ["import", str(src), "-o", str(out), "--gap-s", "8"])
+    result = CliRunner().invoke(trip_group, ["import", str(src), "-o", str(out), "--gap-s", "8"],
+                                env={"COLUMNS": "200"})  # (one line per item; at 80 columns they wrap)
     assert result.exit_code == 0, result.output
     text = result.stdout
     assert "dropped 1 duplicate timestamp(s): t = 19 s" in text
