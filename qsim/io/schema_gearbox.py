@@ -126,7 +126,7 @@ class TorqueConverter(Strict):
 
     curve: str = Field("TC_GENERIC", description="bundled name or path: speed_ratio,torque_ratio,k_factor_radps_per_sqrtnm")
     k_factor_scale: Pos = Field(1.0, description="K × this: a looser (> 1) or stiffer (< 1) converter of the same shape")
-    lockup: Literal["schedule", "always", "never"] = "schedule"
+    lockup: Literal["schedule", "always", "never"] = Field("schedule", description="lock-up clutch: by the schedule below, always closed, or never")
     lockup_min_gear: int = Field(2, ge=1, description="schedule: locked in this gear and above …")
     lockup_min_speed_mps: NonNeg = Field(5.0, description="… at or above this vehicle speed")
     slip_band_mps: NonNeg = Field(0.0, description="controlled slip of the locked converter below this speed")

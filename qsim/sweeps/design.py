@@ -103,8 +103,8 @@ class Design:
         from scipy.stats import qmc
 
         d = len(self.keys)
-        eng = (qmc.Sobol(d, scramble=True, seed=self.seed) if self.kind == "sobol"
-               else qmc.Halton(d, scramble=True, seed=self.seed))
+        eng = (qmc.Sobol(d, scramble=True, rng=self.seed) if self.kind == "sobol"
+               else qmc.Halton(d, scramble=True, rng=self.seed))
         with warnings.catch_warnings():  # (Sobol's balance note on n not a power of 2: a block is part of one sequence)
             warnings.simplefilter("ignore")
             if lo:

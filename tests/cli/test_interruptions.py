@@ -14,6 +14,7 @@ workers and its forkserver inherit it): after the command exits, no process may 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
@@ -32,12 +33,25 @@ from builders import write_cycle_csv
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="POSIX signals")
 
 
+@contextlib.contextmanager
+def _sigint_not_ignored():
+    """SIGINT caught here while a child starts, so that the child has it at its default: a shell's
+    background job starts with SIGINT ignored, and a child would inherit that (a caught signal is
+    reset to the default on exec, an ignored one stays ignored)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _start(args: list[str], cwd: Path, env_extra: dict[str, str] | None = None):
     mark = uuid.uuid4().hex
     env = {**os.environ, "QSIM_TEST_MARK": mark, **(env_extra or {})}
     env.pop("QSIM_DEBUG", None)
-    p = subprocess.Popen([*fuzzing.qsim_command(), *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    with _sigint_not_ignored():
+        p = subprocess.Popen([*fuzzing.qsim_command(), *args], cwd=cwd, env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
     return p, mark
 
 
@@ -227,7 +241,7 @@ def test_a_symlink_is_written_through(tmp_path):
     res = _run(["run", "compact_bev", "udds", "-o", "link.csv"], tmp_path)
     assert res.returncode == 0, res.stderr
     assert link.is_symlink() and os.readlink(link) == str(target)  # the link stays
-    assert target.read_text().startswith("# qsim")  # the file it points to is replaced
+    assert target.read_text().startswith("time_s,")  # the file it points to is replaced (a plain CSV)
 
 
 def test_a_failed_run_replaces_nothing(tmp_path):

@@ -27,7 +27,7 @@ def test_doc_is_current():
 def test_every_schema_leaf_is_listed_with_unit_default_and_range():
     keys = {k.key: k for k in reference.all_keys()}
     # a few keys checked by hand against qsim/io/schema.py
-    assert keys["chassis.mass_kg"].unit == "kg" and keys["chassis.mass_kg"].range == "> 0"
+    assert keys["chassis.mass_kg"].unit == "kg" and keys["chassis.mass_kg"].range == "> 0, ≤ 100000"  # (issue 20: at most 100 t)
     assert keys["battery.soc_init"].default == "0.9" and keys["battery.soc_init"].range == "≥ 0, ≤ 1"
     assert keys["wheel.radius_m"].default == "required"
     assert keys["road_load.c_ns2pm2"].unit == "N/(m/s)²" and keys["road_load.c_ns2pm2"].variant == 'model = "coastdown"'

@@ -109,7 +109,7 @@ def test_a_sobol_sweep_runs_and_its_values_are_the_sequence(tmp_path):
     rep = run_sweep(spec, tmp_path / "s", workers=2, part_size=3)
     assert rep.n_run == 8 and rep.n_failed == 0
     t = read_results(tmp_path / "s")[0].to_pandas()
-    u = qmc.Sobol(2, scramble=True, seed=2).random(8)
+    u = qmc.Sobol(2, scramble=True, rng=2).random(8)
     np.testing.assert_allclose(t["road_load.drag_coefficient"], 0.28 + 0.01 * ndtri(u[:, 0]), rtol=1e-15)
     assert t["chassis.mass_kg"].tolist() == [1300 if x < 0.5 else 1500 for x in u[:, 1]]
 
@@ -117,5 +117,5 @@ def test_a_sobol_sweep_runs_and_its_values_are_the_sequence(tmp_path):
 def test_sampler_needs_a_sample_and_a_known_name():
     with pytest.raises(SweepError, match="needs --sample"):
         _spec("a.b=1,2", sampler="sobol")
-    with pytest.raises(SweepError, match="unknown sampler 'sobel'.*did you mean 'sobol'"):
+    with pytest.raises(SweepError, match="unknown sampling design 'sobel'.*did you mean 'sobol'"):
         _spec("a.b=1,2", mode="sample", samples=4, sampler="sobel")

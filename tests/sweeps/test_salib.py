@@ -21,7 +21,7 @@ def _score(design, n, f):
 
 def test_sobol_indices_of_a_linear_function():
     # y = 2·x0 + x1 (+ 0·x2), x uniform: Var = (4 + 1)/12, so S1 = ST = 0.8, 0.2, 0
-    sweep = {"mode": "sample", "design": "saltelli", "samples": 1024, "seed": 1}
+    sweep = {"mode": "sample", "sampler": "saltelli", "samples": 1024, "seed": 1}
     got = salib.indices(sweep, ["a", "b", "c"], _score("saltelli", 1024, lambda x: 2 * x[:, 0] + x[:, 1]))
     for key, s in zip("abc", (0.8, 0.2, 0.0), strict=True):
         assert got[key]["sobol_s1"] == pytest.approx(s, abs=0.03) and got[key]["sobol_st"] == pytest.approx(s, abs=0.03)
@@ -29,7 +29,7 @@ def test_sobol_indices_of_a_linear_function():
 
 def test_morris_of_a_linear_function():
     # elementary effects of y = 2·x0 + x1 are 2 and 1 per unit, whatever the point: μ* = 2, 1, 0 and σ = 0
-    sweep = {"mode": "sample", "design": "morris", "samples": 10, "seed": 1}
+    sweep = {"mode": "sample", "sampler": "morris", "samples": 10, "seed": 1}
     got = salib.indices(sweep, ["a", "b", "c"], _score("morris", 10, lambda x: 2 * x[:, 0] + x[:, 1]))
     assert [got[k]["morris_mu_star"] for k in "abc"] == pytest.approx([2.0, 1.0, 0.0], abs=1e-9)
     assert [got[k]["morris_sigma"] for k in "abc"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-9)
@@ -37,14 +37,14 @@ def test_morris_of_a_linear_function():
 
 def test_plans_sizes_and_missing_variants():
     params = tuple(parse_set(s) for s in ("a.b=uniform(0,1)", "c.d=normal(5,1)"))
-    spec = SweepSpec(vehicle="v", cycles=("udds",), params=params, mode="sample", samples=8, design="saltelli")
+    spec = SweepSpec(vehicle="v", cycles=("udds",), params=params, mode="sample", samples=8, sampler="saltelli")
     assert spec.n_variants() == 8 * (2 + 2) and variant_table(spec)[1].shape == (32, 2)
-    spec = SweepSpec(vehicle="v", cycles=("udds",), params=params, mode="sample", samples=5, design="morris")
+    spec = SweepSpec(vehicle="v", cycles=("udds",), params=params, mode="sample", samples=5, sampler="morris")
     values, codes = variant_table(spec)
     assert codes.shape == (5 * 3, 2) and np.isfinite(values[1]).all()  # a normal key: finite strata middles
     with pytest.raises(SweepError, match="power of 2"):
-        SweepSpec(vehicle="v", cycles=("udds",), params=params, mode="sample", samples=6, design="saltelli")
-    sweep = {"mode": "sample", "design": "saltelli", "samples": 8, "seed": 0}
+        SweepSpec(vehicle="v", cycles=("udds",), params=params, mode="sample", samples=6, sampler="saltelli")
+    sweep = {"mode": "sample", "sampler": "saltelli", "samples": 8, "seed": 0}
     partial = _score("saltelli", 8, lambda x: x[:, 0]).drop(index=[3])
     assert "1 of 40 variants have no objective" in salib.indices(sweep, ["a", "b", "c"], partial)["note"]
 

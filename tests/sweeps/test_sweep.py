@@ -457,7 +457,11 @@ def test_a_killed_sweep_process_resumes_without_duplicates_or_gaps(tmp_path, sig
     size = default_part_size(n, workers)
     args = [sys.executable, "-m", "qsim", "sweep", BEV, "udds", "hwfet", "--set", "chassis.mass_kg=1300:1599:1",
             "--set", "motor.peak_power_w=60000,90000", "-o", str(out), "--workers", str(workers), "-q"]
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)  # (caught here: at its default in the child, even
+    try:                                                              # where a background job started us with it ignored)
+        p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, old)
     deadline = time.monotonic() + 120
     # (a block is done when its last cycle's part is written: hwfet's, the second cycle)
     while not list(out.glob("cycle=hwfet/part-*.parquet")) and p.poll() is None and time.monotonic() < deadline:

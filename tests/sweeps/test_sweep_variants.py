@@ -427,7 +427,7 @@ def _uniform_spec(design, n, seed=3):
 
     params = tuple(parse_set(s) for s in ("a.b=uniform(0,1)", "c.d=uniform(0,1)", "e.f=uniform(0,1)"))
     return SweepSpec(vehicle="compact_bev", cycles=("udds",), params=params, mode="sample", samples=n, seed=seed,
-                     design=design)
+                     sampler=design)
 
 
 def _points(design, n, seed=3):
