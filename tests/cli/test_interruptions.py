@@ -39,9 +39,11 @@ def _sigint_not_ignored():
     background job starts with SIGINT ignored, and a child would inherit that (a caught signal is
     reset to the default on exec, an ignored one stays ignored)."""
     old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    mask = signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})  # (nor blocked: a child inherits the mask)
     try:
         yield
     finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         signal.signal(signal.SIGINT, old)
 
 
@@ -79,9 +81,10 @@ def _wait_for(cond, timeout_s: float = 60.0, every_s: float = 0.01) -> bool:
 
 def _interrupted(p, mark: str, sig: int) -> str:
     """Send ``sig``; check exit code, the one Error line, no traceback, no orphan. Returns stderr."""
+    status = _signal_masks(p.pid)
     p.send_signal(sig)
     out, err = p.communicate(timeout=60)
-    assert p.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], err
+    assert p.returncode == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], (status, err)
     assert "Traceback" not in err and "Traceback" not in out, err
     errors = [ln for ln in err.splitlines() if ln.startswith("Error: ")]
     assert len(errors) == 1 and errors[0].startswith("Error: interrupted"), err
@@ -148,6 +151,14 @@ def _long_cycle(folder: Path, hours: float = 6.0) -> Path:
     t = np.arange(0.0, hours * 3600.0, 1.0)
     v = 12.0 + 8.0 * np.sin(t / 37.0)
     return write_cycle_csv(folder / "long.csv", {"time_s": t, "speed_mps": v})
+
+
+def _signal_masks(pid: int) -> list[str]:
+    """The child's signal masks (blocked, ignored, caught) when it is signalled: what a failure shows."""
+    try:
+        return [ln for ln in Path(f"/proc/{pid}/status").read_text().splitlines() if ln.startswith("Sig")]
+    except OSError:
+        return []
 
 
 def _handles_sigterm(pid: int) -> bool:
