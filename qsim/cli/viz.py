@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import click
 
-from qsim.cli.common import format_option, to_json
+from qsim.cli.common import format_option, progress_bar, to_json
 from qsim.core.errors import OptionError
 
 _soc = click.option("--soc-init", type=float, help="Initial state of charge (fraction) for the runs made here.")
@@ -159,16 +159,20 @@ def report(vehicle: str | None, cycle: str | None, from_file: str | None, output
         raise OptionError("give either VEHICLE CYCLE or --from RESULT.parquet, not both",
                           fix="drop one of them")
     check_output(output)
-    if from_file:
-        if strategy:
-            raise OptionError("--strategy applies to a run, not to a saved result", fix="leave it out")
-        data = read_result(from_file)
-    elif vehicle and cycle:
-        data = run_spec(RunSpec(vehicle, cycle, strategy), soc_init=soc_init, trace_miss=trace_miss)
-    else:
+    if from_file and strategy:
+        raise OptionError("--strategy applies to a run, not to a saved result", fix="leave it out")
+    if not from_file and not (vehicle and cycle):
         raise OptionError("missing VEHICLE and CYCLE (or --from RESULT.parquet)",
                           fix="e.g. qsim report compact_bev udds -o report.html")
-    built = write_report(data, output)
+    with progress_bar(2) as step:  # (the plots take seconds: a bar on a terminal, nothing in CI logs)
+        if from_file:
+            step(f"reading {from_file}")
+            data = read_result(from_file)
+        else:
+            step(f"running {vehicle} on {cycle}")
+            data = run_spec(RunSpec(str(vehicle), str(cycle), strategy), soc_init=soc_init, trace_miss=trace_miss)
+        step("drawing the plots and the Sankey diagram")
+        built = write_report(data, output)
     for note in built.notes:
         click.echo(f"Warning: {note}", err=True)
     click.echo(f"wrote {output}")

@@ -79,3 +79,13 @@ def test_output_folders_are_made(tmp_path):
     res = CliRunner().invoke(cli, ["run", "compact_bev", "nycc", "-o", str(out)])
     assert res.exit_code == 0, res.output
     assert out.is_file()
+
+
+def test_report_shows_progress_on_a_terminal_only(tmp_path):
+    # (a report takes seconds: matplotlib's figures)
+    args = ["report", "compact_bev", "nycc", "-o", str(tmp_path / "r.html")]
+    res = CliRunner().invoke(cli, args, env={"TTY_COMPATIBLE": "1", "TTY_INTERACTIVE": "1"})
+    assert res.exit_code == 0, res.output
+    assert "drawing the plots" in res.stderr and "2/2" in res.stderr
+    res = CliRunner().invoke(cli, args, env={"TTY_COMPATIBLE": "0"})
+    assert res.exit_code == 0 and res.stderr == ""
