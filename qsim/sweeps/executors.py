@@ -191,6 +191,7 @@ class Pool(Executor):
         pool = self._pool
         if pool is None:
             return
+        _quiet_broken_pool()
         procs = list((getattr(pool, "_processes", None) or {}).values())
         for proc in procs:
             if proc.is_alive():
@@ -204,6 +205,26 @@ class Pool(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+
+def _quiet_broken_pool() -> None:
+    """Keep the pool's manager thread quiet while the workers are killed: on CPython 3.11 it marks the
+    pending futures broken, and one this process has just cancelled raises ``InvalidStateError`` there,
+    which ``threading`` prints as a traceback after the one ``Error: interrupted`` line. Nothing else is
+    silenced (installed once, when a sweep stops its workers)."""
+    import concurrent.futures as cf
+
+    previous = threading.excepthook
+    if getattr(previous, "_qsim_quiet", False):
+        return
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if args.exc_type is not None and issubclass(args.exc_type, cf.InvalidStateError):
+            return
+        previous(args)
+
+    hook._qsim_quiet = True  # type: ignore[attr-defined]
+    threading.excepthook = hook
 
 
 class Dask(Executor):
