@@ -97,6 +97,20 @@ def _local(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
 
 
+def _xml_root(path: Path, kind: str, root_name: str, source: str) -> ET.Element:
+    """The root element of an XML track file of ``kind`` (GPX, TCX), or a :class:`TripError` naming
+    what ``source`` should be when it is not XML or not that document."""
+    label = str(path)
+    try:
+        root = ET.fromstring(_read_bytes(path))
+    except ET.ParseError as exc:
+        raise TripError(f"not a valid {kind} (XML) file: {exc}", file=label, fix=f"give {source}") from None
+    if _local(root.tag) != root_name:
+        raise TripError(f"not a {kind} document (root element <{_local(root.tag)}>)", file=label,
+                        fix=f"give a {kind} file whose root element is <{root_name}>")
+    return root
+
+
 def read_gpx(path: str | Path) -> tuple[Arrays, list[str]]:
     """Track points of a GPX 1.0 or 1.1 file (any namespace or none), all tracks and segments in order.
 
@@ -106,15 +120,7 @@ def read_gpx(path: str | Path) -> tuple[Arrays, list[str]]:
     """
     path = Path(path)
     label = str(path)
-    raw = _read_bytes(path)
-    try:
-        root = ET.fromstring(raw)
-    except ET.ParseError as exc:
-        raise TripError(f"not a valid GPX (XML) file: {exc}", file=label,
-                        fix="give a GPX track exported by a GPS logger or app") from None
-    if _local(root.tag) != "gpx":
-        raise TripError(f"not a GPX document (root element <{_local(root.tag)}>)", file=label,
-                        fix="give a GPX file whose root element is <gpx>")
+    root = _xml_root(path, "GPX", "gpx", "a GPX track exported by a GPS logger or app")
     times, lats, lons, eles = [], [], [], []
     n_seg = 0
     for el in (e for e in root.iter() if _local(e.tag) in ("trkpt", "trkseg")):
@@ -167,15 +173,7 @@ def read_tcx(path: str | Path) -> tuple[Arrays, list[str]]:
     """
     path = Path(path)
     label = str(path)
-    raw = _read_bytes(path)
-    try:
-        root = ET.fromstring(raw)
-    except ET.ParseError as exc:
-        raise TripError(f"not a valid TCX (XML) file: {exc}", file=label,
-                        fix="give a TCX activity exported by a GPS watch or app") from None
-    if _local(root.tag) != "TrainingCenterDatabase":
-        raise TripError(f"not a TCX document (root element <{_local(root.tag)}>)", file=label,
-                        fix="give a TCX file whose root element is <TrainingCenterDatabase>")
+    root = _xml_root(path, "TCX", "TrainingCenterDatabase", "a TCX activity exported by a GPS watch or app")
     times, lats, lons, eles = [], [], [], []
     n_no_position = 0
     for point in (e for e in root.iter() if _local(e.tag) == "Trackpoint"):
