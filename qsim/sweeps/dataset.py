@@ -175,6 +175,14 @@ def _part_rows(path: Path) -> int | None:
         return None
 
 
+def remove_temporaries(loc: Location) -> None:
+    """Remove the temporary files of parts that killed workers were writing (hidden, ``.part-*.tmp``)."""
+    for f in loc.list_files():
+        name = f.rpartition("/")[2]
+        if name.startswith(".part-") and name.endswith(".tmp"):
+            loc.remove(f)
+
+
 def read_manifest(location: Location) -> dict[str, Any]:
     label = location.url
     if not location.exists(MANIFEST):
@@ -223,10 +231,7 @@ def open_dataset(output: str | Path | Location, fp: dict[str, Any], resume: bool
             what = _differs(old.get("sweep_fingerprint", {}), fp)
             raise SweepError(f"holds the results of another sweep ({what} differ)", file=label,
                              fix="resume with the same vehicle, cycles and --set specs, or choose another -o")
-        for f in loc.list_files():  # temporary files of parts a killed run was writing
-            name = f.rpartition("/")[2]
-            if name.startswith(".part-") and name.endswith(".tmp"):
-                loc.remove(f)
+        remove_temporaries(loc)  # (of parts a killed run was writing)
         return Dataset(loc, old)
     if not loc.parent_exists():
         raise SweepError("output folder's parent does not exist", file=label, fix="create it first")

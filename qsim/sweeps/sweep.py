@@ -30,6 +30,7 @@ from qsim.sweeps.dataset import (
     fingerprint,
     new_manifest,
     open_dataset,
+    remove_temporaries,
     write_block,
 )
 from qsim.sweeps.design import Design
@@ -251,6 +252,13 @@ def run_sweep(spec: SweepSpec, output: str | Path, *, resume: bool = False, work
                 done += result["variants"]
                 if progress:
                     progress(done, total)
+    except BaseException:  # interrupted or failed: the workers are stopped; no half-written part is left
+        if own:
+            executor.close()
+            own = False
+        if location.local and location.exists():
+            remove_temporaries(location)
+        raise
     finally:
         if own:
             executor.close()
